@@ -1,0 +1,383 @@
+//! The filter: state, the per-sample update as named steps, and its status.
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+use crate::madgwick::{
+    ecompass, gravity_gradient, gyro_rate, integrate, magnetic_gradient, normalised_step, tilt,
+    to_earth, unit,
+};
+use crate::robust::{FieldSignature, MagRejection, MagRejectionParams, RestBias, RestBiasParams};
+use crate::{EarthFrame, Real, Settings, SettingsError, UpdateError};
+
+/// One reading of the sensor, in the sensor frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample<T: Real> {
+    /// Angular rate, rad/s.
+    pub gyro_rad_per_s: Vector3<T>,
+    /// Specific force, m/s² (reads +g along the sensor's up axis at rest).
+    pub accel_m_per_s2: Vector3<T>,
+    /// Magnetic field, µT (any unit works: only its direction and relative magnitude are
+    /// used); `None` for an IMU without magnetometer.
+    pub mag_ut: Option<Vector3<T>>,
+}
+
+impl<T: Real> Sample<T> {
+    /// A MARG sample: gyroscope (rad/s), accelerometer (m/s²), magnetometer (µT).
+    pub fn marg(
+        gyro_rad_per_s: Vector3<T>,
+        accel_m_per_s2: Vector3<T>,
+        mag_ut: Vector3<T>,
+    ) -> Self {
+        Sample {
+            gyro_rad_per_s,
+            accel_m_per_s2,
+            mag_ut: Some(mag_ut),
+        }
+    }
+
+    /// An IMU sample without magnetometer: gyroscope (rad/s), accelerometer (m/s²).
+    pub fn imu(gyro_rad_per_s: Vector3<T>, accel_m_per_s2: Vector3<T>) -> Self {
+        Sample {
+            gyro_rad_per_s,
+            accel_m_per_s2,
+            mag_ut: None,
+        }
+    }
+}
+
+/// What a status page shows for one filter, after the latest accepted sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Status {
+    /// An orientation exists (the first usable accelerometer reading has arrived).
+    pub initialised: bool,
+    /// The heading has been set from a magnetometer reading (false for IMU-only use).
+    pub heading_initialised: bool,
+    /// The rest detector currently sees the sensor at rest (always false without it).
+    pub resting: bool,
+    /// The accelerometer correction was skipped: degenerate reading or strong linear
+    /// acceleration.
+    pub accel_rejected: bool,
+    /// The magnetometer correction was skipped: no reading, a degenerate one, or a
+    /// magnetic disturbance.
+    pub mag_rejected: bool,
+    /// The gyroscope bias being subtracted, rad/s, sensor frame.
+    pub gyro_bias_rad_per_s: [f64; 3],
+    /// The learned reference field: magnitude (sensor units, µT) and dip angle (rad).
+    pub mag_reference: Option<(f64, f64)>,
+    /// Samples accepted since construction or [`Filter::reset`].
+    pub samples: u64,
+}
+
+/// Madgwick's gradient-descent orientation filter (Madgwick 2010 report; Madgwick,
+/// Harrison, Vaidyanathan 2011), textbook or robust, in `f32` or `f64`.
+///
+/// The update is allocation-free. A rejected sample (see [`UpdateError`]) leaves the state
+/// untouched.
+#[derive(Debug, Clone)]
+pub struct Filter<T: Real> {
+    settings: Settings,
+    beta: T,
+    robust: Option<Robust<T>>,
+    q_nwu_sensor: Quaternion<T>,
+    initialised: bool,
+    heading_initialised: bool,
+    last_t_s: Option<f64>,
+    since_init_s: T,
+    gyro_bias: Vector3<T>,
+    accel_rejected: bool,
+    mag_rejected: bool,
+    samples: u64,
+}
+
+/// The robust settings in the filter's scalar type, with the detectors' state.
+#[derive(Debug, Clone)]
+struct Robust<T: Real> {
+    heading_rate: Option<T>,
+    startup: Option<(T, T)>,
+    zeta: T,
+    accel_window: Option<(T, T)>,
+    rest: Option<RestBias<T>>,
+    mag: Option<MagRejection<T>>,
+}
+
+impl<T: Real> Robust<T> {
+    /// Gain factor on β and the heading rate at `since_init_s` after initialisation.
+    #[inline(always)]
+    fn gain_factor(&self, since_init_s: T) -> T {
+        match self.startup {
+            Some((duration, factor)) if since_init_s < duration => factor,
+            _ => T::one(),
+        }
+    }
+}
+
+impl<T: Real> Filter<T> {
+    /// A filter with validated `settings`, not yet initialised.
+    pub fn new(settings: Settings) -> Result<Self, SettingsError> {
+        settings.validate()?;
+        let robust = settings.robust.as_ref().map(|r| Robust {
+            heading_rate: r.heading_rate_per_s.map(T::of),
+            startup: r
+                .startup
+                .as_ref()
+                .map(|s| (T::of(s.duration_s), T::of(s.gain_factor))),
+            zeta: T::of(r.zeta_rad_per_s2),
+            accel_window: r.accel_rejection.as_ref().map(|s| {
+                (
+                    T::of(s.gravity_m_per_s2 - s.tolerance_m_per_s2),
+                    T::of(s.gravity_m_per_s2 + s.tolerance_m_per_s2),
+                )
+            }),
+            rest: r
+                .rest_bias
+                .as_ref()
+                .map(|s| RestBias::new(RestBiasParams::new(s))),
+            mag: r
+                .mag_rejection
+                .as_ref()
+                .map(|s| MagRejection::new(MagRejectionParams::new(s))),
+        });
+        Ok(Filter {
+            beta: T::of(settings.beta_rad_per_s),
+            settings,
+            robust,
+            q_nwu_sensor: Quaternion::identity(),
+            initialised: false,
+            heading_initialised: false,
+            last_t_s: None,
+            since_init_s: T::zero(),
+            gyro_bias: Vector3::zeros(),
+            accel_rejected: false,
+            mag_rejected: false,
+            samples: 0,
+        })
+    }
+
+    /// The settings this filter was built with.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// Forgets everything learned: orientation, bias, references, the last timestamp.
+    pub fn reset(&mut self) {
+        *self =
+            Filter::new(self.settings.clone()).expect("settings were validated at construction");
+    }
+
+    /// Sensor-to-`frame` orientation, `None` before initialisation.
+    pub fn orientation(&self, frame: EarthFrame) -> Option<UnitQuaternion<T>> {
+        self.initialised
+            .then(|| frame.from_nwu(UnitQuaternion::new_unchecked(self.q_nwu_sensor)))
+    }
+
+    /// Sets the orientation (sensor to `frame`), e.g. to start from a known pose; the
+    /// filter counts as initialised, heading included.
+    pub fn set_orientation(&mut self, frame: EarthFrame, q_frame_sensor: UnitQuaternion<T>) {
+        self.q_nwu_sensor = frame.to_nwu(q_frame_sensor).into_inner();
+        self.initialised = true;
+        self.heading_initialised = true;
+    }
+
+    /// The state a status page needs.
+    pub fn status(&self) -> Status {
+        let robust = self.robust.as_ref();
+        Status {
+            initialised: self.initialised,
+            heading_initialised: self.heading_initialised,
+            resting: robust
+                .and_then(|r| r.rest.as_ref())
+                .is_some_and(|rest| rest.resting),
+            accel_rejected: self.accel_rejected,
+            mag_rejected: self.mag_rejected,
+            gyro_bias_rad_per_s: [
+                self.gyro_bias.x.to_f64(),
+                self.gyro_bias.y.to_f64(),
+                self.gyro_bias.z.to_f64(),
+            ],
+            mag_reference: robust
+                .and_then(|r| r.mag.as_ref())
+                .and_then(|m| m.reference)
+                .map(|f| (f.norm.to_f64(), f.dip.to_f64())),
+            samples: self.samples,
+        }
+    }
+
+    /// Feeds the sample taken at `t_s` (seconds, any epoch, strictly increasing); the
+    /// sample period is the difference to the previous accepted sample, so jitter is
+    /// handled exactly. The first sample initialises the orientation with an e-compass.
+    pub fn update(&mut self, t_s: f64, sample: &Sample<T>) -> Result<(), UpdateError> {
+        check_gyro(sample)?;
+        if !t_s.is_finite() {
+            return Err(UpdateError::NonFiniteTime { t_s });
+        }
+        let dt_s = match self.last_t_s {
+            None => None,
+            Some(previous_t_s) if t_s > previous_t_s => Some(t_s - previous_t_s),
+            Some(previous_t_s) => return Err(UpdateError::NonIncreasingTime { t_s, previous_t_s }),
+        };
+        self.last_t_s = Some(t_s);
+        match dt_s {
+            None => self.initialise(sample),
+            Some(dt_s) => self.step(T::of(dt_s), sample),
+        }
+        Ok(())
+    }
+
+    /// Feeds a sample taken `dt_s` seconds after the previous one (for sources without
+    /// timestamps). The first sample initialises the orientation.
+    pub fn update_with_period(&mut self, dt_s: T, sample: &Sample<T>) -> Result<(), UpdateError> {
+        check_gyro(sample)?;
+        if !(dt_s > T::zero() && dt_s.is_finite()) {
+            return Err(UpdateError::InvalidPeriod {
+                dt_s: dt_s.to_f64(),
+            });
+        }
+        self.last_t_s = self.last_t_s.map(|t| t + dt_s.to_f64());
+        self.step(dt_s, sample);
+        Ok(())
+    }
+
+    /// E-compass start (TRIAD from accelerometer and magnetometer), tilt only without a
+    /// usable field; nothing while the accelerometer is unusable.
+    fn initialise(&mut self, sample: &Sample<T>) {
+        self.samples += 1;
+        let accel = &sample.accel_m_per_s2;
+        let start = match sample.mag_ut.as_ref().and_then(|mag| ecompass(accel, mag)) {
+            Some(q) => {
+                self.heading_initialised = true;
+                Some(q)
+            }
+            None => tilt(accel),
+        };
+        self.accel_rejected = start.is_none();
+        self.mag_rejected = !self.heading_initialised;
+        if let Some(q_nwu_sensor) = start {
+            self.q_nwu_sensor = q_nwu_sensor.into_inner();
+            self.initialised = true;
+            self.since_init_s = T::zero();
+        }
+    }
+
+    /// One filter step of length `dt` (seconds), as named stages.
+    #[inline]
+    fn step(&mut self, dt: T, sample: &Sample<T>) {
+        if !self.initialised {
+            return self.initialise(sample);
+        }
+        self.samples += 1;
+        self.since_init_s += dt;
+        let gyro = &sample.gyro_rad_per_s;
+        let accel = &sample.accel_m_per_s2;
+
+        // 1. Gyroscope bias: rest detector (robust mode).
+        if let Some(rest) = self.robust.as_mut().and_then(|r| r.rest.as_mut()) {
+            rest.update(gyro, accel, dt, &mut self.gyro_bias);
+        }
+        // 2. Rate of change from the bias-corrected gyroscope (report eq. 12).
+        let mut rate = gyro_rate(&self.q_nwu_sensor, &(gyro - self.gyro_bias));
+        // 3. Which corrections this sample may apply.
+        let accel_unit = self.usable_accel(accel);
+        let mag = sample
+            .mag_ut
+            .as_ref()
+            .and_then(|mag| self.usable_mag(mag, dt));
+        self.accel_rejected = accel_unit.is_none();
+        self.mag_rejected = mag.is_none();
+        // 4. Gradient-descent correction (report eq. 42–44).
+        let gain = self
+            .robust
+            .as_ref()
+            .map_or(T::one(), |r| r.gain_factor(self.since_init_s));
+        let heading_rate = self.robust.as_ref().and_then(|r| r.heading_rate);
+        let mut gradient = accel_unit.map(|a| gravity_gradient(&self.q_nwu_sensor, &a));
+        if let (None, Some((mag_unit, _))) = (heading_rate, &mag) {
+            let magnetic = magnetic_gradient(&self.q_nwu_sensor, mag_unit);
+            gradient = Some(gradient.map_or(magnetic, |g| g + magnetic));
+        }
+        if let Some(step) = gradient.as_ref().and_then(normalised_step) {
+            rate -= step * (self.beta * gain);
+            self.estimate_bias_with_zeta(&step, dt);
+        }
+        // 5. Heading-only magnetometer correction (robust mode): a rotation about earth-up.
+        if let (Some(heading_rate), Some((_, field_earth))) = (heading_rate, &mag) {
+            let heading_error = field_earth.y.atan2(field_earth.x);
+            let omega_up = -heading_rate * gain * heading_error;
+            rate += earth_up_rate(&self.q_nwu_sensor, omega_up);
+        }
+        // 6. Integrate and renormalise (report eq. 43).
+        integrate(&mut self.q_nwu_sensor, &rate, dt);
+    }
+
+    /// The unit accelerometer direction, unless degenerate or (robust mode) outside the
+    /// gravity window.
+    #[inline(always)]
+    fn usable_accel(&self, accel: &Vector3<T>) -> Option<Vector3<T>> {
+        let unit_accel = unit(accel)?;
+        if let Some((low, high)) = self.robust.as_ref().and_then(|r| r.accel_window) {
+            let norm_sq = accel.norm_squared();
+            if norm_sq < low * low || norm_sq > high * high {
+                return None;
+            }
+        }
+        Some(unit_accel)
+    }
+
+    /// The unit field and its earth-frame direction, unless degenerate or (robust mode)
+    /// disturbed. Sets the heading outright the first time a field is usable after a
+    /// tilt-only start.
+    #[inline(always)]
+    fn usable_mag(&mut self, mag: &Vector3<T>, dt: T) -> Option<(Vector3<T>, Vector3<T>)> {
+        let norm = mag.norm();
+        let mag_unit = unit(mag)?;
+        let field_earth = to_earth(&self.q_nwu_sensor, &mag_unit);
+        if !self.heading_initialised {
+            let heading_error = field_earth.y.atan2(field_earth.x);
+            let q_turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -heading_error);
+            self.q_nwu_sensor =
+                (q_turn * UnitQuaternion::new_unchecked(self.q_nwu_sensor)).into_inner();
+            self.heading_initialised = true;
+            return Some((mag_unit, to_earth(&self.q_nwu_sensor, &mag_unit)));
+        }
+        if let Some(rejection) = self.robust.as_mut().and_then(|r| r.mag.as_mut()) {
+            if !rejection.accept(FieldSignature::new(norm, &field_earth), dt) {
+                return None;
+            }
+        }
+        Some((mag_unit, field_earth))
+    }
+
+    /// Madgwick's gyroscope drift compensation (report eq. 47–49):
+    /// `ω_b += ζ · 2 q* ⊗ ∇f̂ · Δt`.
+    #[inline(always)]
+    fn estimate_bias_with_zeta(&mut self, step: &Quaternion<T>, dt: T) {
+        let Some(zeta) = self
+            .robust
+            .as_ref()
+            .map(|r| r.zeta)
+            .filter(|z| *z > T::zero())
+        else {
+            return;
+        };
+        let error = (self.q_nwu_sensor.conjugate() * step) * T::of(2.0);
+        self.gyro_bias += error.imag() * (zeta * dt);
+    }
+}
+
+/// `½ [0, 0, 0, ω_up] ⊗ q`: the rate of change of `q_nwu_sensor` for a rotation about
+/// earth-up at `omega_up` rad/s.
+#[inline(always)]
+fn earth_up_rate<T: Real>(q: &Quaternion<T>, omega_up: T) -> Quaternion<T> {
+    let c = omega_up * T::of(0.5);
+    Quaternion::new(-c * q.k, -c * q.j, c * q.i, c * q.w)
+}
+
+fn check_gyro<T: Real>(sample: &Sample<T>) -> Result<(), UpdateError> {
+    let gyro = &sample.gyro_rad_per_s;
+    if gyro.iter().all(|g| g.is_finite()) {
+        Ok(())
+    } else {
+        Err(UpdateError::NonFiniteGyro {
+            gyro_rad_per_s: [gyro.x.to_f64(), gyro.y.to_f64(), gyro.z.to_f64()],
+        })
+    }
+}

@@ -1,0 +1,66 @@
+//! # mocap-fusion
+//!
+//! Orientation of one IMU from its gyroscope, accelerometer and (optionally) magnetometer:
+//! Madgwick's gradient-descent filter (S. Madgwick, "An efficient orientation filter for
+//! inertial and inertial/magnetic sensor arrays", report, 2010; Madgwick, Harrison,
+//! Vaidyanathan, ICORR 2011 — the paper's ref. [19]), in `f32` or `f64`, with a robust mode
+//! for sensors sewn into loose clothes.
+//!
+//! ```
+//! use mocap_fusion::{EarthFrame, Filter, Sample, Settings};
+//! use nalgebra::Vector3;
+//!
+//! // Resting, x pointing north: gravity reads +z, the field points north and down.
+//! let sample = Sample::marg(Vector3::zeros(), Vector3::new(0.0, 0.0, 9.81), Vector3::new(20.0, 0.0, -45.0));
+//! let mut filter = Filter::<f32>::new(Settings::default())?;
+//! for k in 0..100 {
+//!     filter.update(k as f64 * 0.01, &sample)?; // timestamps in seconds
+//! }
+//! let q_enu_sensor = filter.orientation(EarthFrame::Enu).expect("initialised");
+//! // The sensor's x axis points north, which is ENU's +y.
+//! assert!((q_enu_sensor * Vector3::x() - Vector3::y()).norm() < 1e-4);
+//! assert!(!filter.status().mag_rejected);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! ## Design
+//!
+//! - **Two modes, one update.** [`Settings::madgwick`] is the textbook filter (report eq.
+//!   12, 25–34, 42–46), kept exact so it can be checked sample by sample against an
+//!   independent implementation (the golden test). [`Settings::robust`] (the default) keeps
+//!   Madgwick's gravity step and adds named, separately switchable parts: rest-based
+//!   gyroscope bias estimation, Madgwick's ζ bias term, a heading-only magnetometer
+//!   correction (a disturbed field can turn the heading but never tilt the inclination),
+//!   magnetic-disturbance rejection against a learned magnitude and dip angle, accelerometer
+//!   rejection under strong linear acceleration, and higher gains during start-up.
+//! - **Real timestamps.** [`Filter::update`] takes each sample's time (f64 seconds) and
+//!   integrates over the measured period, because garment nodes jitter; dt ≤ 0 or a
+//!   non-finite gyroscope reading is an [`UpdateError`] and the state is unchanged.
+//!   [`Filter::update_with_period`] takes an explicit period instead.
+//! - **Explicit frames.** The filter runs in NWU (x magnetic north, z up) like Madgwick's;
+//!   [`EarthFrame`] converts at the boundary, `q_enu_sensor = q_z(+90°) ⊗ q_nwu_sensor`.
+//! - **Allocation-free and generic.** The state is a handful of scalars of a [`Real`]
+//!   type (`f32` or `f64`); the update is straight-line arithmetic.
+//!
+//! [`broad`] reads BROAD trials and computes the benchmark's error metric, for the example,
+//! the accuracy tests and the bench.
+#![deny(missing_docs)]
+
+mod error;
+mod filter;
+mod frame;
+mod madgwick;
+mod real;
+mod robust;
+mod settings;
+
+pub mod broad;
+
+pub use error::{SettingsError, UpdateError};
+pub use filter::{Filter, Sample, Status};
+pub use frame::EarthFrame;
+pub use real::Real;
+pub use settings::{
+    AccelRejectionSettings, DEFAULT_MADGWICK_BETA, MagRejectionSettings, RestBiasSettings,
+    RobustSettings, Settings, StartupSettings,
+};
