@@ -277,11 +277,12 @@ mod tests {
         let rmse = broad_rmse(&[heading_off; 3], &rows).unwrap();
         assert_eq!(rmse.scored, 1);
         assert!((rmse.total_deg - 10.0).abs() < 1e-9 && (rmse.heading_deg - 10.0).abs() < 1e-9);
-        assert!(rmse.inclination_deg < 1e-6);
+        // acos near 1 turns rounding into ~1e-6°.
+        assert!(rmse.inclination_deg < 1e-5);
         // A pure 4° tilt error.
         let tilted = UnitQuaternion::from_euler_angles(4f64.to_radians(), 0.0, 0.0) * truth;
         let rmse = broad_rmse(&[tilted; 3], &rows).unwrap();
-        assert!((rmse.inclination_deg - 4.0).abs() < 1e-9 && rmse.heading_deg < 1e-6);
+        assert!((rmse.inclination_deg - 4.0).abs() < 1e-9 && rmse.heading_deg < 1e-5);
         assert!(matches!(
             broad_rmse(&[tilted], &rows),
             Err(BroadError::Length {

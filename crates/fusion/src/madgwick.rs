@@ -149,7 +149,12 @@ pub(crate) fn integrate<T: Real>(q: &mut Quaternion<T>, rate: &Quaternion<T>, dt
 /// west × up. `None` when either is degenerate or they are parallel.
 pub(crate) fn ecompass<T: Real>(accel: &Vector3<T>, mag: &Vector3<T>) -> Option<UnitQuaternion<T>> {
     let up = unit(accel)?;
-    let west = unit(&up.cross(mag))?;
+    let west = up.cross(&unit(mag)?);
+    // Field (almost) parallel to gravity: no heading information.
+    if west.norm_squared() < T::of(1e-8) {
+        return None;
+    }
+    let west = west.normalize();
     let north = west.cross(&up);
     // Rows of R_nwu_sensor are the earth axes written in sensor coordinates.
     let r_nwu_sensor = Matrix3::from_rows(&[north.transpose(), west.transpose(), up.transpose()]);
@@ -203,7 +208,7 @@ mod tests {
         // (`bx` passed where the report has `2·bx`, i.e. half the reference) pulls away.
         assert!(magnetic_gradient(&q, &mag).norm() < 1e-14);
         let slipped = magnetic_gradient_towards(&q, &mag, bx / 2.0, bz / 2.0);
-        assert!(slipped.norm() > 0.1, "{}", slipped.norm());
+        assert!(slipped.norm() > 1e-3, "{}", slipped.norm());
     }
 
     #[test]

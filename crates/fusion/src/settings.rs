@@ -30,7 +30,7 @@ impl Settings {
     /// The robust mode with its defaults.
     pub fn robust() -> Self {
         Settings {
-            beta_rad_per_s: 0.04,
+            beta_rad_per_s: 0.02,
             robust: Some(RobustSettings::default()),
         }
     }
@@ -80,7 +80,7 @@ impl Default for RobustSettings {
             rest_bias: Some(RestBiasSettings::default()),
             zeta_rad_per_s2: 0.0,
             mag_rejection: Some(MagRejectionSettings::default()),
-            accel_rejection: Some(AccelRejectionSettings::default()),
+            accel_rejection: None,
         }
     }
 }
