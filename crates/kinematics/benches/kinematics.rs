@@ -6,8 +6,8 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use mocap_kinematics::{
-    ErrorAccumulator, RotationChain, SegmentPose, Skeleton, forward_kinematics,
-    from_euler_zyx_deg, segment_orientations_from_joints,
+    ErrorAccumulator, RotationChain, SegmentPose, Skeleton, forward_kinematics, from_euler_zyx_deg,
+    segment_orientations_from_joints,
 };
 use nalgebra::{Point3, UnitQuaternion};
 

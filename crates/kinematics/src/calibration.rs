@@ -225,7 +225,10 @@ pub struct Calibrator {
 
 impl Calibrator {
     /// A calibrator for this skeleton, validating the settings.
-    pub fn new(skeleton: &Skeleton, settings: CalibrationSettings) -> Result<Self, CalibrationError> {
+    pub fn new(
+        skeleton: &Skeleton,
+        settings: CalibrationSettings,
+    ) -> Result<Self, CalibrationError> {
         if !(settings.max_deviation_deg.is_finite() && settings.max_deviation_deg > 0.0) {
             return Err(CalibrationError::BadSetting {
                 field: "max_deviation_deg",
@@ -258,7 +261,10 @@ impl Calibrator {
         let imus = skeleton.imu_slots();
         let (labels, q_body_segment) = imus
             .map(|r| {
-                let label = (skeleton.segments()[r.segment].name().to_owned(), r.index_in_segment);
+                let label = (
+                    skeleton.segments()[r.segment].name().to_owned(),
+                    r.index_in_segment,
+                );
                 (label, pose[r.segment])
             })
             .unzip();

@@ -4,7 +4,7 @@
 use nalgebra::UnitQuaternion;
 
 use crate::quat::QuaternionMean;
-use crate::shape::{LengthMismatch, check_len};
+use crate::shape::{LengthMismatch, Per, check_per};
 use crate::skeleton::Skeleton;
 
 type Rotation = UnitQuaternion<f64>;
@@ -94,12 +94,20 @@ impl RotationChain {
         q_earth_sensor: &[Option<Rotation>],
         q_segment_sensor: &[Rotation],
     ) -> Result<&[Option<Rotation>], ChainError> {
-        let imus = self.skeleton.imu_count();
-        check_len("q_earth_sensor", imus, q_earth_sensor.len())?;
-        check_len("q_segment_sensor", imus, q_segment_sensor.len())?;
+        check_per(
+            &self.skeleton,
+            Per::Imu,
+            "q_earth_sensor",
+            q_earth_sensor.len(),
+        )?;
+        check_per(
+            &self.skeleton,
+            Per::Imu,
+            "q_segment_sensor",
+            q_segment_sensor.len(),
+        )?;
         for segment in 0..self.skeleton.segment_count() {
-            self.q_earth_segment[segment] =
-                self.combine(segment, q_earth_sensor, q_segment_sensor);
+            self.q_earth_segment[segment] = self.combine(segment, q_earth_sensor, q_segment_sensor);
         }
         Ok(&self.q_earth_segment)
     }
@@ -122,9 +130,10 @@ impl RotationChain {
         q_segment_sensor: &[Rotation],
         q_parent_child: &mut [Option<Rotation>],
     ) -> Result<(), ChainError> {
-        check_len(
+        check_per(
+            &self.skeleton,
+            Per::Joint,
             "q_parent_child",
-            self.skeleton.joint_count(),
             q_parent_child.len(),
         )?;
         self.segment_orientations(q_earth_sensor, q_segment_sensor)?;
@@ -161,23 +170,18 @@ impl RotationChain {
         q_segment_sensor_calibrated: &[Rotation],
         q_segment_sensor_labels: &mut [Option<Rotation>],
     ) -> Result<(), ChainError> {
-        let imus = self.skeleton.imu_count();
-        check_len(
-            "q_parent_child",
-            self.skeleton.joint_count(),
-            q_parent_child.len(),
-        )?;
-        check_len("q_earth_sensor", imus, q_earth_sensor.len())?;
-        check_len(
+        let skeleton = &self.skeleton;
+        check_per(skeleton, Per::Joint, "q_parent_child", q_parent_child.len())?;
+        check_per(skeleton, Per::Imu, "q_earth_sensor", q_earth_sensor.len())?;
+        let calibrated = q_segment_sensor_calibrated.len();
+        check_per(
+            skeleton,
+            Per::Imu,
             "q_segment_sensor_calibrated",
-            imus,
-            q_segment_sensor_calibrated.len(),
+            calibrated,
         )?;
-        check_len(
-            "q_segment_sensor_labels",
-            imus,
-            q_segment_sensor_labels.len(),
-        )?;
+        let labels = q_segment_sensor_labels.len();
+        check_per(skeleton, Per::Imu, "q_segment_sensor_labels", labels)?;
         let root = self.skeleton.root();
         let q_earth_root = self.combine(root, q_earth_sensor, q_segment_sensor_calibrated);
         self.q_earth_segment[root] = q_earth_root;
@@ -239,16 +243,13 @@ pub fn joint_rotations_from_segments(
     q_earth_segment: &[Rotation],
     q_parent_child: &mut [Rotation],
 ) -> Result<(), ChainError> {
-    check_len(
+    check_per(
+        skeleton,
+        Per::Segment,
         "q_earth_segment",
-        skeleton.segment_count(),
         q_earth_segment.len(),
     )?;
-    check_len(
-        "q_parent_child",
-        skeleton.joint_count(),
-        q_parent_child.len(),
-    )?;
+    check_per(skeleton, Per::Joint, "q_parent_child", q_parent_child.len())?;
     for joint in skeleton.joints() {
         q_parent_child[joint.index] =
             q_earth_segment[joint.parent].inverse() * q_earth_segment[joint.child];
@@ -264,14 +265,11 @@ pub fn segment_orientations_from_joints(
     q_parent_child: &[Rotation],
     q_earth_segment: &mut [Rotation],
 ) -> Result<(), ChainError> {
-    check_len(
-        "q_parent_child",
-        skeleton.joint_count(),
-        q_parent_child.len(),
-    )?;
-    check_len(
+    check_per(skeleton, Per::Joint, "q_parent_child", q_parent_child.len())?;
+    check_per(
+        skeleton,
+        Per::Segment,
         "q_earth_segment",
-        skeleton.segment_count(),
         q_earth_segment.len(),
     )?;
     for &segment in skeleton.walk_order() {

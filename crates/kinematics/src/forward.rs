@@ -4,7 +4,7 @@
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 use crate::chain::ChainError;
-use crate::shape::check_len;
+use crate::shape::{Per, check_per};
 use crate::skeleton::Skeleton;
 
 /// One segment placed in the earth frame (ENU, metres).
@@ -47,15 +47,16 @@ pub fn forward_kinematics(
     q_parent_child: &[UnitQuaternion<f64>],
     poses: &mut [SegmentPose],
 ) -> Result<(), ChainError> {
-    check_len(
-        "q_parent_child",
-        skeleton.joint_count(),
-        q_parent_child.len(),
-    )?;
-    place(skeleton, root_position, poses, |segment, parent| match parent {
-        None => *q_earth_root,
-        Some(parent) => parent.q_earth_segment * q_parent_child[segment - 1],
-    })
+    check_per(skeleton, Per::Joint, "q_parent_child", q_parent_child.len())?;
+    place(
+        skeleton,
+        root_position,
+        poses,
+        |segment, parent| match parent {
+            None => *q_earth_root,
+            Some(parent) => parent.q_earth_segment * q_parent_child[segment - 1],
+        },
+    )
 }
 
 /// Places every segment from given segment orientations (one per segment) and the root's
@@ -66,9 +67,10 @@ pub fn place_segments(
     q_earth_segment: &[UnitQuaternion<f64>],
     poses: &mut [SegmentPose],
 ) -> Result<(), ChainError> {
-    check_len(
+    check_per(
+        skeleton,
+        Per::Segment,
         "q_earth_segment",
-        skeleton.segment_count(),
         q_earth_segment.len(),
     )?;
     place(skeleton, root_position, poses, |segment, _| {
@@ -92,7 +94,7 @@ fn place(
     poses: &mut [SegmentPose],
     orientation: impl Fn(usize, Option<&SegmentPose>) -> UnitQuaternion<f64>,
 ) -> Result<(), ChainError> {
-    check_len("poses", skeleton.segment_count(), poses.len())?;
+    check_per(skeleton, Per::Segment, "poses", poses.len())?;
     for &index in skeleton.walk_order() {
         let segment = &skeleton.segments()[index];
         let parent = segment.parent().map(|p| poses[p]);

@@ -84,10 +84,7 @@ pub use euler::{euler_error_deg, from_euler_zyx_deg, to_euler_zyx_deg, wrap_deg}
 pub use forward::{SegmentPose, forward_kinematics, place_segments, rest_pose};
 pub use metrics::{ErrorAccumulator, ErrorReport, ErrorSummary, JointErrors, MetricsError};
 pub use quat::{
-    QuaternionError, QuaternionMean, UNIT_NORM_TOLERANCE, from_wxyz, geodesic_angle, to_wxyz,
-    wxyz,
+    QuaternionError, QuaternionMean, UNIT_NORM_TOLERANCE, from_wxyz, geodesic_angle, to_wxyz, wxyz,
 };
 pub use shape::LengthMismatch;
-pub use skeleton::{
-    Garment, ImuRef, ImuSlot, IrSlot, Joint, Segment, Skeleton, SkeletonError,
-};
+pub use skeleton::{Garment, ImuRef, ImuSlot, IrSlot, Joint, Segment, Skeleton, SkeletonError};

@@ -164,9 +164,9 @@ impl ErrorAccumulator {
                 continue;
             };
             let error = euler_error_deg(estimated, truth);
-            for axis in 0..3 {
-                sums.abs[axis] += error[axis].abs();
-                sums.squared[axis] += error[axis] * error[axis];
+            for (axis, e) in error.into_iter().enumerate() {
+                sums.abs[axis] += e.abs();
+                sums.squared[axis] += e * e;
             }
             sums.geodesic_deg += geodesic_angle(estimated, truth).to_degrees();
             sums.valid += 1;

@@ -28,3 +28,26 @@ pub(crate) fn check_len(
         })
     }
 }
+
+/// What a slice argument has one entry for.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Per {
+    Segment,
+    Joint,
+    Imu,
+}
+
+/// `Ok` when a slice has one entry per segment, joint or IMU of the skeleton.
+pub(crate) fn check_per(
+    skeleton: &crate::Skeleton,
+    per: Per,
+    argument: &'static str,
+    actual: usize,
+) -> Result<(), LengthMismatch> {
+    let expected = match per {
+        Per::Segment => skeleton.segment_count(),
+        Per::Joint => skeleton.joint_count(),
+        Per::Imu => skeleton.imu_count(),
+    };
+    check_len(argument, expected, actual)
+}

@@ -11,7 +11,11 @@ const CONVENTION_ORDER: [(&str, Option<&str>, Option<&str>); 15] = [
     ("left_forearm", Some("left_upper_arm"), Some("left_elbow")),
     ("left_hand", Some("left_forearm"), Some("left_wrist")),
     ("right_upper_arm", Some("chest"), Some("right_shoulder")),
-    ("right_forearm", Some("right_upper_arm"), Some("right_elbow")),
+    (
+        "right_forearm",
+        Some("right_upper_arm"),
+        Some("right_elbow"),
+    ),
     ("right_hand", Some("right_forearm"), Some("right_wrist")),
     ("left_thigh", Some("pelvis"), Some("left_hip")),
     ("left_shank", Some("left_thigh"), Some("left_knee")),
@@ -105,11 +109,19 @@ fn shipped_sensor_mounts_are_on_the_surface_facing_out() {
     for (skeleton, _, _) in shipped() {
         for imu in skeleton.imu_slots() {
             let segment = &skeleton.segments()[imu.segment];
-            let label = format!("{} {} imu {}", skeleton.name(), segment.name(), imu.index_in_segment);
+            let label = format!(
+                "{} {} imu {}",
+                skeleton.name(),
+                segment.name(),
+                imu.index_in_segment
+            );
             let q = imu.slot.q_segment_sensor;
             let (x, z) = (q * Vector3::x(), q * Vector3::z());
             if imu.segment == 0 && imu.index_in_segment == 0 {
-                assert!((x - Vector3::x()).norm() < 1e-6, "{label}: hat IMU x forward");
+                assert!(
+                    (x - Vector3::x()).norm() < 1e-6,
+                    "{label}: hat IMU x forward"
+                );
                 assert!((z - Vector3::z()).norm() < 1e-6, "{label}: hat IMU z up");
                 continue;
             }
@@ -124,10 +136,19 @@ fn shipped_sensor_mounts_are_on_the_surface_facing_out() {
                 continue;
             }
             let radial = p - bone * bone.dot(&p);
-            assert!(radial.norm() > 0.015, "{label}: off the bone axis, on the surface");
-            assert!((z - radial.normalize()).norm() < 1e-6, "{label}: z along the normal");
+            assert!(
+                radial.norm() > 0.015,
+                "{label}: off the bone axis, on the surface"
+            );
+            assert!(
+                (z - radial.normalize()).norm() < 1e-6,
+                "{label}: z along the normal"
+            );
             let along = bone.dot(&p);
-            assert!(along > 0.0 && along < segment.length(), "{label}: within the bone");
+            assert!(
+                along > 0.0 && along < segment.length(),
+                "{label}: within the bone"
+            );
         }
         for segment in skeleton.segments() {
             let ir = segment.ir().expect("one IR per shipped segment");
@@ -161,7 +182,11 @@ fn second_imu_sits_further_along_each_limb() {
             "{}",
             segment.name()
         );
-        assert!((second.position - first.position).norm() > 0.05, "{}", segment.name());
+        assert!(
+            (second.position - first.position).norm() > 0.05,
+            "{}",
+            segment.name()
+        );
     }
     assert_eq!(skeleton.imu_index(3, 1), Some(7));
     assert_eq!(skeleton.imu_segment(7), Some(3));
@@ -188,7 +213,13 @@ fn scaling_moves_attach_points_and_sensors_with_their_segment() {
     let skeleton = Skeleton::default_13();
     let arm = skeleton.segment_index("left_upper_arm").unwrap();
     let scaled = skeleton
-        .scaled_by(|segment| if segment.name() == "left_upper_arm" { 1.2 } else { 0.9 })
+        .scaled_by(|segment| {
+            if segment.name() == "left_upper_arm" {
+                1.2
+            } else {
+                0.9
+            }
+        })
         .unwrap()
         .with_nominal_height(1.6)
         .unwrap();
@@ -228,7 +259,11 @@ fn segment(name: &str, parent: &str, joint: &str) -> String {
     )
 }
 
-const IMU_ON_HEAD: &str = "[[imu]]\nsegment = \"head\"\nposition = [0.0, 0.0, 0.3]\nrotation = [1.0, 0.0, 0.0, 0.0]\n";
+const IMU_ON_HEAD: &str =
+    "[[imu]]\nsegment = \"head\"\nposition = [0.0, 0.0, 0.3]\nrotation = [1.0, 0.0, 0.0, 0.0]\n";
+
+/// Whether an error is the one a broken file should give.
+type ErrorCheck = fn(&SkeletonError) -> bool;
 
 fn error(text: &str) -> SkeletonError {
     Skeleton::from_toml_str(text).expect_err("the file is invalid")
@@ -236,9 +271,11 @@ fn error(text: &str) -> SkeletonError {
 
 #[test]
 fn a_minimal_valid_file_loads() {
-    let skeleton =
-        Skeleton::from_toml_str(&file(&format!("{HEAD}{}", segment("chest", "head", "neck")), IMU_ON_HEAD))
-            .unwrap();
+    let skeleton = Skeleton::from_toml_str(&file(
+        &format!("{HEAD}{}", segment("chest", "head", "neck")),
+        IMU_ON_HEAD,
+    ))
+    .unwrap();
     assert_eq!(skeleton.segment_count(), 2);
     assert_eq!(skeleton.imu_count(), 1);
     // Default attach: the head's bone end.
@@ -248,9 +285,16 @@ fn a_minimal_valid_file_loads() {
 #[test]
 fn validation_names_the_first_problem() {
     let chest = segment("chest", "head", "neck");
-    let cases: Vec<(String, fn(&SkeletonError) -> bool, &str)> = vec![
+    let cases: Vec<(String, ErrorCheck, &str)> = vec![
         (
-            file(&format!("{HEAD}{}{}", segment("a", "b", "j1"), segment("b", "a", "j2")), ""),
+            file(
+                &format!(
+                    "{HEAD}{}{}",
+                    segment("a", "b", "j1"),
+                    segment("b", "a", "j2")
+                ),
+                "",
+            ),
             |e| matches!(e, SkeletonError::Cycle { cycle } if cycle == &["a", "b", "a"]),
             "cycle",
         ),
@@ -270,7 +314,10 @@ fn validation_names_the_first_problem() {
             "duplicate segment",
         ),
         (
-            file(&format!("{HEAD}{chest}"), &IMU_ON_HEAD.replace("\"head\"", "\"tail\"")),
+            file(
+                &format!("{HEAD}{chest}"),
+                &IMU_ON_HEAD.replace("\"head\"", "\"tail\""),
+            ),
             |e| matches!(e, SkeletonError::SensorOnNoSegment { kind: "imu", entry: 0, segment } if segment == "tail"),
             "sensor on no segment",
         ),
@@ -280,32 +327,53 @@ fn validation_names_the_first_problem() {
             "root not first",
         ),
         (
-            file(&format!("{HEAD}{}{}", chest, segment("pelvis", "chest", "neck")), ""),
+            file(
+                &format!("{HEAD}{}{}", chest, segment("pelvis", "chest", "neck")),
+                "",
+            ),
             |e| matches!(e, SkeletonError::DuplicateJoint { name, .. } if name == "neck"),
             "duplicate joint",
         ),
         (
-            file(&format!("{HEAD}{}", chest.replace("length = 0.4", "length = -0.4")), ""),
+            file(
+                &format!("{HEAD}{}", chest.replace("length = 0.4", "length = -0.4")),
+                "",
+            ),
             |e| matches!(e, SkeletonError::BadValue { segment, field, .. } if segment == "chest" && field == "length"),
             "negative length",
         ),
         (
-            file(&format!("{HEAD}{}", chest.replace("[0.0, 0.0, -1.0]", "[0.0, 0.5, -1.0]")), ""),
+            file(
+                &format!(
+                    "{HEAD}{}",
+                    chest.replace("[0.0, 0.0, -1.0]", "[0.0, 0.5, -1.0]")
+                ),
+                "",
+            ),
             |e| matches!(e, SkeletonError::BadValue { field, .. } if field == "bone_direction"),
             "bone not unit",
         ),
         (
-            file(&format!("{HEAD}{chest}"), &IMU_ON_HEAD.replace("[1.0, 0.0, 0.0, 0.0]", "[1.0, 0.2, 0.0, 0.0]")),
+            file(
+                &format!("{HEAD}{chest}"),
+                &IMU_ON_HEAD.replace("[1.0, 0.0, 0.0, 0.0]", "[1.0, 0.2, 0.0, 0.0]"),
+            ),
             |e| matches!(e, SkeletonError::BadValue { field, .. } if field == "imu[0].rotation"),
             "rotation not unit",
         ),
         (
-            file(&format!("{HEAD}{chest}").replace("garment = \"jacket\"", "garment = \"scarf\""), ""),
+            file(
+                &format!("{HEAD}{chest}").replace("garment = \"jacket\"", "garment = \"scarf\""),
+                "",
+            ),
             |e| matches!(e, SkeletonError::Syntax { message } if message.contains("scarf")),
             "unknown garment",
         ),
         (
-            file(&format!("{HEAD}{chest}").replace("length = 0.4", "lenght = 0.4"), ""),
+            file(
+                &format!("{HEAD}{chest}").replace("length = 0.4", "lenght = 0.4"),
+                "",
+            ),
             |e| matches!(e, SkeletonError::Syntax { message } if message.contains("lenght")),
             "misspelt field",
         ),
@@ -315,7 +383,10 @@ fn validation_names_the_first_problem() {
             "no segments",
         ),
         (
-            file(&format!("{HEAD}{}", chest.replace("joint = \"neck\"\n", "")), ""),
+            file(
+                &format!("{HEAD}{}", chest.replace("joint = \"neck\"\n", "")),
+                "",
+            ),
             |e| matches!(e, SkeletonError::JointName { segment, .. } if segment == "chest"),
             "missing joint name",
         ),
@@ -341,6 +412,12 @@ fn a_missing_file_is_an_io_error_naming_the_path() {
 
 #[test]
 fn shipped_files_load_from_their_path() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/skeletons/default_13_2imu.toml");
-    assert_eq!(Skeleton::from_path(path).unwrap(), Skeleton::default_13_2imu());
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/skeletons/default_13_2imu.toml"
+    );
+    assert_eq!(
+        Skeleton::from_path(path).unwrap(),
+        Skeleton::default_13_2imu()
+    );
 }

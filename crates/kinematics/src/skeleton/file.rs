@@ -100,7 +100,8 @@ pub(super) fn write(skeleton: &Skeleton) -> String {
             })
             .collect(),
     };
-    toml::to_string(&file).expect("a skeleton serialises: all values are finite numbers and strings")
+    toml::to_string(&file)
+        .expect("a skeleton serialises: all values are finite numbers and strings")
 }
 
 fn build(file: SkeletonFile) -> Result<Skeleton, SkeletonError> {
@@ -216,7 +217,12 @@ fn walk_from_root(
     }
     let mut reached = vec![false; parents.len()];
     order.iter().for_each(|&s| reached[s] = true);
-    let mut path = vec![reached.iter().position(|&r| !r).expect("some segment is unreached")];
+    let mut path = vec![
+        reached
+            .iter()
+            .position(|&r| !r)
+            .expect("some segment is unreached"),
+    ];
     loop {
         let last = *path.last().expect("path is never empty");
         let parent = parents[last].expect("only the root has no parent, and it is reached");
@@ -314,7 +320,11 @@ fn segment_values(entry: &SegmentEntry, parent: Option<usize>) -> Result<Segment
         garment: entry.garment,
         bone_direction,
         length: entry.length,
-        attach: if parent.is_some() { attach } else { Vector3::zeros() },
+        attach: if parent.is_some() {
+            attach
+        } else {
+            Vector3::zeros()
+        },
         imus: Vec::new(),
         ir: None,
     })

@@ -344,12 +344,15 @@ impl Skeleton {
     }
     /// The joints in order: joint `k` is segment `k + 1`.
     pub fn joints(&self) -> impl ExactSizeIterator<Item = Joint<'_>> + '_ {
-        self.segments[1..].iter().enumerate().map(|(index, s)| Joint {
-            index,
-            name: s.joint_name.as_deref().unwrap_or_default(),
-            parent: s.parent.unwrap_or_default(),
-            child: index + 1,
-        })
+        self.segments[1..]
+            .iter()
+            .enumerate()
+            .map(|(index, s)| Joint {
+                index,
+                name: s.joint_name.as_deref().unwrap_or_default(),
+                parent: s.parent.unwrap_or_default(),
+                child: index + 1,
+            })
     }
     /// Index of the joint with this biomechanical name.
     pub fn joint_index(&self, name: &str) -> Option<usize> {
@@ -381,17 +384,20 @@ impl Skeleton {
     }
     /// Every IMU slot in flat order.
     pub fn imu_slots(&self) -> impl Iterator<Item = ImuRef<'_>> + '_ {
-        self.segments.iter().enumerate().flat_map(move |(segment, s)| {
-            s.imus
-                .iter()
-                .enumerate()
-                .map(move |(index_in_segment, slot)| ImuRef {
-                    imu: self.imu_start[segment] + index_in_segment,
-                    segment,
-                    index_in_segment,
-                    slot,
-                })
-        })
+        self.segments
+            .iter()
+            .enumerate()
+            .flat_map(move |(segment, s)| {
+                s.imus
+                    .iter()
+                    .enumerate()
+                    .map(move |(index_in_segment, slot)| ImuRef {
+                        imu: self.imu_start[segment] + index_in_segment,
+                        segment,
+                        index_in_segment,
+                        slot,
+                    })
+            })
     }
     /// The segment an IMU (flat index) is on.
     pub fn imu_segment(&self, imu: usize) -> Option<usize> {
@@ -406,7 +412,10 @@ impl Skeleton {
     /// length and its sensor positions, and the attach points of its children (they sit in
     /// its frame), so default attach points stay at the scaled bone end. Rotations are kept.
     /// This is how a subject of another height or build is made from a default body.
-    pub fn scaled_by(&self, mut factor: impl FnMut(&Segment) -> f64) -> Result<Self, SkeletonError> {
+    pub fn scaled_by(
+        &self,
+        mut factor: impl FnMut(&Segment) -> f64,
+    ) -> Result<Self, SkeletonError> {
         let mut factors = Vec::with_capacity(self.segments.len());
         for s in &self.segments {
             let f = factor(s);
