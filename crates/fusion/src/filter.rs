@@ -4,7 +4,7 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::madgwick::{
     ecompass, gravity_gradient, gyro_rate, integrate, magnetic_gradient, normalised_step, tilt,
-    to_earth, unit,
+    to_earth, unit, unit_and_norm,
 };
 use crate::robust::{FieldSignature, MagRejection, MagRejectionParams, RestBias, RestBiasParams};
 use crate::{EarthFrame, Real, Settings, SettingsError, UpdateError};
@@ -290,8 +290,8 @@ impl<T: Real> Filter<T> {
             .map_or(T::one(), |r| r.gain_factor(self.since_init_s));
         let heading_rate = self.robust.as_ref().and_then(|r| r.heading_rate);
         let mut gradient = accel_unit.map(|a| gravity_gradient(&self.q_nwu_sensor, &a));
-        if let (None, Some((mag_unit, _))) = (heading_rate, &mag) {
-            let magnetic = magnetic_gradient(&self.q_nwu_sensor, mag_unit);
+        if let (None, Some((mag_unit, field_earth))) = (heading_rate, &mag) {
+            let magnetic = magnetic_gradient(&self.q_nwu_sensor, mag_unit, field_earth);
             gradient = Some(gradient.map_or(magnetic, |g| g + magnetic));
         }
         if let Some(step) = gradient.as_ref().and_then(normalised_step) {
@@ -327,8 +327,7 @@ impl<T: Real> Filter<T> {
     /// tilt-only start.
     #[inline(always)]
     fn usable_mag(&mut self, mag: &Vector3<T>, dt: T) -> Option<(Vector3<T>, Vector3<T>)> {
-        let norm = mag.norm();
-        let mag_unit = unit(mag)?;
+        let (mag_unit, norm) = unit_and_norm(mag)?;
         let field_earth = to_earth(&self.q_nwu_sensor, &mag_unit);
         if !self.heading_initialised {
             let heading_error = field_earth.y.atan2(field_earth.x);

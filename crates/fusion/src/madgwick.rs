@@ -13,9 +13,16 @@ use crate::Real;
 /// `v / ‖v‖`, or `None` for a zero or non-finite vector (that correction is then skipped).
 #[inline(always)]
 pub(crate) fn unit<T: Real>(v: &Vector3<T>) -> Option<Vector3<T>> {
+    unit_and_norm(v).map(|(unit, _)| unit)
+}
+
+/// `(v / ‖v‖, ‖v‖)` with one reciprocal square root, or `None` as for [`unit`].
+#[inline(always)]
+pub(crate) fn unit_and_norm<T: Real>(v: &Vector3<T>) -> Option<(Vector3<T>, T)> {
     let norm_sq = v.x * v.x + v.y * v.y + v.z * v.z;
     if norm_sq > T::zero() && norm_sq.is_finite() {
-        Some(v * (T::one() / norm_sq.sqrt()))
+        let inverse = norm_sq.inv_sqrt();
+        Some((v * inverse, norm_sq * inverse))
     } else {
         None
     }
@@ -79,7 +86,8 @@ pub(crate) fn to_earth<T: Real>(q: &Quaternion<T>, v: &Vector3<T>) -> Vector3<T>
 }
 
 /// Report eq. 29–30 with eq. 45–46: `J_bᵀ f_b`, the gradient of the magnetometer objective
-/// with the reference direction `b = [0, bx, 0, bz]` taken from the measured field itself:
+/// with the reference direction `b = [0, bx, 0, bz]` taken from the measured field itself,
+/// `h = q ⊗ m ⊗ q*` ([`to_earth`] of `mag_unit`, passed in as `field_earth`):
 /// `bx = √(hx² + hy²)`, `bz = hz`. The objective is written with `2·bx` and `2·bz` as the
 /// report does — the factor-of-two slip of many C ports (passing `bx` where the report has
 /// `2·bx`) would make the true orientation a non-stationary point.
@@ -87,8 +95,9 @@ pub(crate) fn to_earth<T: Real>(q: &Quaternion<T>, v: &Vector3<T>) -> Vector3<T>
 pub(crate) fn magnetic_gradient<T: Real>(
     q: &Quaternion<T>,
     mag_unit: &Vector3<T>,
+    field_earth: &Vector3<T>,
 ) -> Quaternion<T> {
-    let h = to_earth(q, mag_unit);
+    let h = field_earth;
     magnetic_gradient_towards(q, mag_unit, (h.x * h.x + h.y * h.y).sqrt(), h.z)
 }
 
@@ -127,7 +136,7 @@ fn magnetic_gradient_towards<T: Real>(
 pub(crate) fn normalised_step<T: Real>(gradient: &Quaternion<T>) -> Option<Quaternion<T>> {
     let norm_sq = gradient.norm_squared();
     if norm_sq > T::zero() && norm_sq.is_finite() {
-        Some(gradient * (T::one() / norm_sq.sqrt()))
+        Some(gradient * norm_sq.inv_sqrt())
     } else {
         None
     }
@@ -140,7 +149,7 @@ pub(crate) fn integrate<T: Real>(q: &mut Quaternion<T>, rate: &Quaternion<T>, dt
     let next = *q + rate * dt;
     let norm_sq = next.norm_squared();
     if norm_sq > T::zero() && norm_sq.is_finite() {
-        *q = next * (T::one() / norm_sq.sqrt());
+        *q = next * norm_sq.inv_sqrt();
     }
 }
 
@@ -192,7 +201,7 @@ mod tests {
         let mag = q_nwu_sensor.inverse() * field_nwu();
         let q = *q_nwu_sensor.quaternion();
         assert!(gravity_gradient(&q, &accel).norm() < 1e-14);
-        assert!(magnetic_gradient(&q, &mag).norm() < 1e-14);
+        assert!(magnetic_gradient(&q, &mag, &to_earth(&q, &mag)).norm() < 1e-14);
     }
 
     #[test]
@@ -206,7 +215,7 @@ mod tests {
         assert_relative_eq!(Vector3::new(bx, 0.0, bz), field_nwu(), epsilon = 1e-12);
         // ... so the correct gradient vanishes at the truth, while the C ports' slip
         // (`bx` passed where the report has `2·bx`, i.e. half the reference) pulls away.
-        assert!(magnetic_gradient(&q, &mag).norm() < 1e-14);
+        assert!(magnetic_gradient(&q, &mag, &to_earth(&q, &mag)).norm() < 1e-14);
         let slipped = magnetic_gradient_towards(&q, &mag, bx / 2.0, bz / 2.0);
         assert!(slipped.norm() > 1e-3, "{}", slipped.norm());
     }
@@ -218,8 +227,10 @@ mod tests {
         let mag = q_true.inverse() * field_nwu();
         let q_off = UnitQuaternion::from_euler_angles(0.45, -0.25, 1.8);
         let mut q = *q_off.quaternion();
-        let step =
-            normalised_step(&(gravity_gradient(&q, &accel) + magnetic_gradient(&q, &mag))).unwrap();
+        let step = normalised_step(
+            &(gravity_gradient(&q, &accel) + magnetic_gradient(&q, &mag, &to_earth(&q, &mag))),
+        )
+        .unwrap();
         integrate(&mut q, &(-step), 0.01);
         let after = UnitQuaternion::new_unchecked(q).angle_to(&q_true);
         assert!(after < q_off.angle_to(&q_true), "{after}");
