@@ -6,7 +6,9 @@ use crate::madgwick::{
     ecompass, gravity_gradient, gyro_rate, integrate, magnetic_gradient, normalised_step, tilt,
     to_earth, unit, unit_and_norm,
 };
-use crate::robust::{FieldSignature, MagRejection, MagRejectionParams, RestBias, RestBiasParams};
+use crate::robust::{
+    FieldSignature, MagRejection, MagRejectionParams, RestBias, RestBiasParams, lowpass_weight,
+};
 use crate::{EarthFrame, Real, Settings, SettingsError, UpdateError};
 
 /// One reading of the sensor, in the sensor frame.
@@ -92,10 +94,15 @@ pub struct Filter<T: Real> {
 /// The robust settings in the filter's scalar type, with the detectors' state.
 #[derive(Debug, Clone)]
 struct Robust<T: Real> {
+    /// `1 / (4 τ_gravity)`, 1/s: the plain gradient step's gain.
+    gravity_gain: Option<T>,
+    /// `1 / τ_heading`, 1/s.
     heading_rate: Option<T>,
     startup: Option<(T, T)>,
     zeta: T,
     accel_window: Option<(T, T)>,
+    /// Earth-frame accelerometer low-pass: time constant (s) and state (m/s², NWU).
+    accel_lowpass: Option<(T, Option<Vector3<T>>)>,
     rest: Option<RestBias<T>>,
     mag: Option<MagRejection<T>>,
 }
@@ -116,7 +123,8 @@ impl<T: Real> Filter<T> {
     pub fn new(settings: Settings) -> Result<Self, SettingsError> {
         settings.validate()?;
         let robust = settings.robust.as_ref().map(|r| Robust {
-            heading_rate: r.heading_rate_per_s.map(T::of),
+            gravity_gain: r.gravity_time_constant_s.map(|tau| T::of(0.25 / tau)),
+            heading_rate: r.heading_time_constant_s.map(|tau| T::of(1.0 / tau)),
             startup: r
                 .startup
                 .as_ref()
@@ -128,6 +136,7 @@ impl<T: Real> Filter<T> {
                     T::of(s.gravity_m_per_s2 + s.tolerance_m_per_s2),
                 )
             }),
+            accel_lowpass: r.accel_earth_lowpass_s.map(|tau| (T::of(tau), None)),
             rest: r
                 .rest_bias
                 .as_ref()
@@ -276,7 +285,7 @@ impl<T: Real> Filter<T> {
         // 2. Rate of change from the bias-corrected gyroscope (report eq. 12).
         let mut rate = gyro_rate(&self.q_nwu_sensor, &(gyro - self.gyro_bias));
         // 3. Which corrections this sample may apply.
-        let accel_unit = self.usable_accel(accel);
+        let accel_unit = self.usable_accel(accel, dt);
         let mag = sample
             .mag_ut
             .as_ref()
@@ -294,7 +303,14 @@ impl<T: Real> Filter<T> {
             let magnetic = magnetic_gradient(&self.q_nwu_sensor, mag_unit, field_earth);
             gradient = Some(gradient.map_or(magnetic, |g| g + magnetic));
         }
-        if let Some(step) = gradient.as_ref().and_then(normalised_step) {
+        let gravity_gain = self.robust.as_ref().and_then(|r| r.gravity_gain);
+        if let (Some(gravity_gain), Some(gradient)) = (gravity_gain, &gradient) {
+            // Plain descent (heading-only mode: the gradient is gravity's alone).
+            rate -= gradient * (gravity_gain * gain);
+            if let Some(direction) = normalised_step(gradient) {
+                self.estimate_bias_with_zeta(&direction, dt);
+            }
+        } else if let Some(step) = gradient.as_ref().and_then(normalised_step) {
             rate -= step * (self.beta * gain);
             self.estimate_bias_with_zeta(&step, dt);
         }
@@ -311,13 +327,23 @@ impl<T: Real> Filter<T> {
     /// The unit accelerometer direction, unless degenerate or (robust mode) outside the
     /// gravity window.
     #[inline(always)]
-    fn usable_accel(&self, accel: &Vector3<T>) -> Option<Vector3<T>> {
+    fn usable_accel(&mut self, accel: &Vector3<T>, dt: T) -> Option<Vector3<T>> {
         let unit_accel = unit(accel)?;
         if let Some((low, high)) = self.robust.as_ref().and_then(|r| r.accel_window) {
             let norm_sq = accel.norm_squared();
             if norm_sq < low * low || norm_sq > high * high {
                 return None;
             }
+        }
+        let q = self.q_nwu_sensor;
+        if let Some((tau, state)) = self.robust.as_mut().and_then(|r| r.accel_lowpass.as_mut()) {
+            let accel_earth = to_earth(&q, accel);
+            let filtered = match state {
+                Some(filtered) => *filtered + (accel_earth - *filtered) * lowpass_weight(dt, *tau),
+                None => accel_earth,
+            };
+            *state = Some(filtered);
+            return unit(&to_earth(&q.conjugate(), &filtered));
         }
         Some(unit_accel)
     }

@@ -188,6 +188,8 @@ pub(crate) fn tilt<T: Real>(accel: &Vector3<T>) -> Option<UnitQuaternion<T>> {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+    use nalgebra::{Vector4, Vector6};
+    use proptest::prelude::*;
 
     /// Earth field in NWU for a dip of 60°, unit length.
     fn field_nwu() -> Vector3<f64> {
@@ -259,5 +261,67 @@ mod tests {
             Vector3::z(),
             epsilon = 1e-12
         );
+    }
+
+    /// The report's objective (eq. 25 and 29) written plainly, for a numerical Jacobian.
+    fn objective(
+        q: &Vector4<f64>,
+        a: &Vector3<f64>,
+        m: &Vector3<f64>,
+        bx: f64,
+        bz: f64,
+    ) -> Vector6<f64> {
+        let (w, x, y, z) = (q[0], q[1], q[2], q[3]);
+        Vector6::new(
+            2.0 * (x * z - w * y) - a.x,
+            2.0 * (w * x + y * z) - a.y,
+            2.0 * (0.5 - x * x - y * y) - a.z,
+            2.0 * bx * (0.5 - y * y - z * z) + 2.0 * bz * (x * z - w * y) - m.x,
+            2.0 * bx * (x * y - w * z) + 2.0 * bz * (w * x + y * z) - m.y,
+            2.0 * bx * (w * y + x * z) + 2.0 * bz * (0.5 - x * x - y * y) - m.z,
+        )
+    }
+
+    fn unit_vector() -> impl Strategy<Value = Vector3<f64>> {
+        (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64)
+            .prop_filter("not too short", |(x, y, z)| x * x + y * y + z * z > 0.01)
+            .prop_map(|(x, y, z)| Vector3::new(x, y, z).normalize())
+    }
+
+    proptest! {
+        /// The hand-expanded `Jᵀf` equals the gradient of `½‖f‖²` by central differences.
+        #[test]
+        fn gradient_matches_numerical_differentiation(
+            euler in (-3.0..3.0f64, -1.5..1.5f64, -3.0..3.0f64),
+            a in unit_vector(),
+            m in unit_vector(),
+        ) {
+            let q_unit = UnitQuaternion::from_euler_angles(euler.0, euler.1, euler.2);
+            let q = *q_unit.quaternion();
+            let h = to_earth(&q, &m);
+            let (bx, bz) = ((h.x * h.x + h.y * h.y).sqrt(), h.z);
+            let analytic = gravity_gradient(&q, &a) + magnetic_gradient(&q, &m, &h);
+            let at = Vector4::new(q.w, q.i, q.j, q.k);
+            let cost = |p: &Vector4<f64>| 0.5 * objective(p, &a, &m, bx, bz).norm_squared();
+            let step = 1e-6;
+            for (k, got) in [analytic.w, analytic.i, analytic.j, analytic.k].into_iter().enumerate() {
+                let offset = Vector4::ith(k, step);
+                let numeric = (cost(&(at + offset)) - cost(&(at - offset))) / (2.0 * step);
+                prop_assert!((got - numeric).abs() < 1e-6, "component {}: {} vs {}", k, got, numeric);
+            }
+        }
+
+        /// `to_earth` is nalgebra's rotation, and `inv_sqrt` is `1/√x` to f32 precision.
+        #[test]
+        fn fast_paths_match_plain_references(
+            euler in (-3.0..3.0f64, -1.5..1.5f64, -3.0..3.0f64),
+            v in unit_vector(),
+            x in 1e-6..1e6f64,
+        ) {
+            let q = UnitQuaternion::from_euler_angles(euler.0, euler.1, euler.2);
+            prop_assert!((to_earth(q.quaternion(), &v) - q * v).norm() < 1e-14);
+            let approx = f64::from((x as f32).inv_sqrt());
+            prop_assert!((approx * (x as f32 as f64).sqrt() - 1.0).abs() < 1e-6, "{} at {}", approx, x);
+        }
     }
 }

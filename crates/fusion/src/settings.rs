@@ -30,7 +30,7 @@ impl Settings {
     /// The robust mode with its defaults.
     pub fn robust() -> Self {
         Settings {
-            beta_rad_per_s: 0.02,
+            beta_rad_per_s: 0.01,
             robust: Some(RobustSettings::default()),
         }
     }
@@ -51,31 +51,51 @@ impl Default for Settings {
     }
 }
 
-/// The robust additions for loosely worn sensors. Each part is `Option` (or a zero gain)
-/// so it can be switched off on its own.
+/// The robust additions for loosely worn sensors. Each part is an `Option` (or a zero
+/// gain) so it can be switched off on its own; the defaults are the service's, and the
+/// figures quoted are the mean total BROAD RMSE over the 13 trials with all other parts at
+/// their defaults (the `broad` example).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobustSettings {
-    /// `Some`: the magnetometer corrects only the heading (a rotation about earth-up), at
-    /// this proportional rate, 1/s (heading error × rate = correction in rad/s), so a
-    /// disturbed field can never tilt the inclination. `None`: Madgwick's full MARG gradient.
-    pub heading_rate_per_s: Option<f64>,
-    /// A faster start: higher gains for the first seconds after initialisation.
+    /// `Some(τ)`: the gravity correction is a plain gradient-descent step
+    /// `q̇ −= ∇f / (4τ)` (report eq. 25–26 without eq. 44's normalisation), so a small
+    /// inclination error decays with time constant τ, s, and the correction fades with the
+    /// error instead of chattering by 2·β·dt. `None`: Madgwick's normalised step with β.
+    /// Default 2.5 s (1.49°; the normalised step at β = 0.01 rad/s: 1.52°).
+    pub gravity_time_constant_s: Option<f64>,
+    /// Time constant of a low-pass applied to the accelerometer in the earth frame, s, before
+    /// it corrects the inclination: gravity is constant there while linear acceleration
+    /// averages out (the idea of VQF, Laidig & Seel 2023). `None` uses each raw reading.
+    /// Default 2 s (without it: 2.26°).
+    pub accel_earth_lowpass_s: Option<f64>,
+    /// `Some(τ)`: the magnetometer corrects only the heading, by a rotation about earth-up
+    /// at `heading error / τ` (τ in s), so a disturbed field can turn the heading but never
+    /// tilt the inclination. `None`: Madgwick's full MARG gradient. Default 20 s.
+    pub heading_time_constant_s: Option<f64>,
+    /// Higher gains for the first seconds after initialisation.
     pub startup: Option<StartupSettings>,
-    /// Gyroscope bias estimation while the sensor rests.
+    /// Gyroscope bias estimation while the sensor rests (without it: 5.2°).
     pub rest_bias: Option<RestBiasSettings>,
-    /// Madgwick's ζ (report eq. 48), rad/s²: integral gain of the gyroscope bias driven by the
-    /// gradient's direction. 0 switches it off.
+    /// Madgwick's ζ (report eq. 47–48), rad/s²: integral gain of the gyroscope bias driven by
+    /// the gradient's direction. 0 switches it off (the default: any ζ > 0 raised the BROAD
+    /// error, and with the heading-only correction the gradient only sees gravity).
     pub zeta_rad_per_s2: f64,
-    /// Rejection of the magnetometer while the field departs from its learned reference.
+    /// Rejection of the magnetometer while the field departs from its learned reference
+    /// (without it: 3.0°).
     pub mag_rejection: Option<MagRejectionSettings>,
-    /// Rejection of the accelerometer during strong linear acceleration.
+    /// Rejection of the accelerometer during strong linear acceleration. Off by default:
+    /// dropping exactly the strongly accelerated samples leaves a biased subset (and spoils
+    /// the earth-frame low-pass, which relies on linear acceleration averaging to zero);
+    /// on BROAD it raised the error from 1.5° to 4.0° (1 m/s² window).
     pub accel_rejection: Option<AccelRejectionSettings>,
 }
 
 impl Default for RobustSettings {
     fn default() -> Self {
         RobustSettings {
-            heading_rate_per_s: Some(0.05),
+            gravity_time_constant_s: Some(2.5),
+            accel_earth_lowpass_s: Some(2.0),
+            heading_time_constant_s: Some(20.0),
             startup: Some(StartupSettings::default()),
             rest_bias: Some(RestBiasSettings::default()),
             zeta_rad_per_s2: 0.0,
@@ -87,8 +107,21 @@ impl Default for RobustSettings {
 
 impl RobustSettings {
     fn validate(&self) -> Result<(), SettingsError> {
-        if let Some(rate) = self.heading_rate_per_s {
-            check("robust.heading_rate_per_s", rate, Range::NonNegative)?;
+        let time_constants = [
+            (
+                "robust.gravity_time_constant_s",
+                self.gravity_time_constant_s,
+            ),
+            ("robust.accel_earth_lowpass_s", self.accel_earth_lowpass_s),
+            (
+                "robust.heading_time_constant_s",
+                self.heading_time_constant_s,
+            ),
+        ];
+        for (field, value) in time_constants {
+            if let Some(value) = value {
+                check(field, value, Range::Positive)?;
+            }
         }
         check(
             "robust.zeta_rad_per_s2",
@@ -182,7 +215,8 @@ impl RobustSettings {
 pub struct StartupSettings {
     /// How long the higher gains last, s (measured from the first sample).
     pub duration_s: f64,
-    /// Factor (≥ 1, dimensionless) on β and on the heading rate during start-up.
+    /// Factor (≥ 1, dimensionless) on β and on the gravity and heading rates (time
+    /// constants divided by it) during start-up.
     pub gain_factor: f64,
 }
 

@@ -367,13 +367,24 @@ fn heading_only_correction_never_tilts() {
     // Without rejection the disturbance turns the heading, but the inclination must hold.
     let truth = UnitQuaternion::from_euler_angles(0.2, -0.1, 0.8);
     let mut settings = Settings::robust();
-    settings.robust.as_mut().unwrap().mag_rejection = None;
-    let (worst, worst_tilt, ..) = run_disturbance(settings, &truth, Vector3::new(25.0, -10.0, 5.0));
+    let robust = settings.robust.as_mut().unwrap();
+    robust.mag_rejection = None;
+    robust.accel_earth_lowpass_s = None;
+    let disturb = Vector3::new(25.0, -10.0, 5.0);
+    let (worst, worst_tilt, ..) = run_disturbance(settings.clone(), &truth, disturb);
     assert!(worst.to_degrees() > 1.0);
     assert!(
         worst_tilt.to_degrees() < 0.05,
         "tilted {}°",
         worst_tilt.to_degrees()
+    );
+    // The earth-frame accelerometer low-pass lags while the heading turns: a small coupling.
+    settings.robust.as_mut().unwrap().accel_earth_lowpass_s = Some(2.0);
+    let (_, lowpass_tilt, ..) = run_disturbance(settings, &truth, disturb);
+    assert!(
+        lowpass_tilt.to_degrees() < 0.2,
+        "tilted {}°",
+        lowpass_tilt.to_degrees()
     );
     let textbook = Settings::madgwick(DEFAULT_MADGWICK_BETA);
     let (_, textbook_tilt, ..) = run_disturbance(textbook, &truth, Vector3::new(25.0, -10.0, 5.0));
@@ -420,7 +431,7 @@ fn zeta_learns_the_bias_from_the_gradient() {
     let settings = Settings {
         beta_rad_per_s: 0.1,
         robust: Some(RobustSettings {
-            heading_rate_per_s: None,
+            heading_time_constant_s: None,
             rest_bias: None,
             zeta_rad_per_s2: 0.02,
             ..RobustSettings::default()
@@ -434,28 +445,75 @@ fn zeta_learns_the_bias_from_the_gradient() {
     );
 }
 
-#[test]
-fn accel_rejection_ignores_a_shock() {
+/// Worst inclination error (rad) over a 20 s rest at a tilt with a 0.2 s, 30 m/s² shock,
+/// and whether `accel_rejected` was set exactly during the shock.
+fn shock(accel_rejection: Option<AccelRejectionSettings>) -> (f64, bool) {
     let truth = UnitQuaternion::from_euler_angles(0.2, 0.3, 0.0);
     let settings = Settings {
         beta_rad_per_s: 0.1,
         robust: Some(RobustSettings {
-            accel_rejection: Some(AccelRejectionSettings::default()),
+            accel_rejection,
+            startup: None,
             ..RobustSettings::default()
         }),
     };
     let mut filter = Filter::<f64>::new(settings).unwrap();
-    for k in 0..1000 {
+    let (mut worst, mut flagged_exactly) = (0.0f64, true);
+    for k in 0..2000 {
         let mut sample = reading(&truth, Vector3::zeros());
-        let shock = (500..520).contains(&k);
-        if shock {
+        let in_shock = (500..520).contains(&k);
+        if in_shock {
             sample.accel_m_per_s2 += Vector3::new(30.0, 0.0, 0.0);
         }
         filter.update(k as f64 * DT, &sample).unwrap();
-        assert_eq!(filter.status().accel_rejected, shock, "sample {k}");
-        assert!(
-            inclination_error(&nwu(&filter), &truth) < 1e-4,
-            "sample {k}"
-        );
+        flagged_exactly &= filter.status().accel_rejected == in_shock;
+        worst = worst.max(inclination_error(&nwu(&filter), &truth));
     }
+    (worst, flagged_exactly)
+}
+
+#[test]
+fn accel_rejection_ignores_a_shock() {
+    let (worst, flagged_exactly) = shock(Some(AccelRejectionSettings::default()));
+    assert!(flagged_exactly);
+    // The plain gradient step leaves the truth untouched while the shock is rejected.
+    assert!(worst < 1.5 * 2.0 * 0.1 * DT, "{worst}");
+    let (unprotected, flagged) = shock(None);
+    assert!(
+        !flagged && unprotected > 5.0 * worst,
+        "without rejection {unprotected} vs {worst}"
+    );
+}
+
+#[test]
+fn gravity_time_constant_is_the_inclination_decay_time() {
+    // A 3° tilt error at rest decays as exp(−t/τ) with the plain (unnormalised) step.
+    let tau = 2.5;
+    let truth = UnitQuaternion::from_euler_angles(0.1, -0.2, 0.5);
+    let settings = Settings {
+        beta_rad_per_s: 0.01,
+        robust: Some(RobustSettings {
+            gravity_time_constant_s: Some(tau),
+            accel_earth_lowpass_s: None,
+            startup: None,
+            ..RobustSettings::default()
+        }),
+    };
+    let mut filter = Filter::<f64>::new(settings).unwrap();
+    filter
+        .update(0.0, &reading(&truth, Vector3::zeros()))
+        .unwrap();
+    let tilted = UnitQuaternion::from_euler_angles(3f64.to_radians(), 0.0, 0.0) * truth;
+    filter.set_orientation(EarthFrame::Nwu, tilted);
+    let initial = inclination_error(&nwu(&filter), &truth);
+    for k in 1..=(tau / DT) as usize {
+        filter
+            .update(k as f64 * DT, &reading(&truth, Vector3::zeros()))
+            .unwrap();
+    }
+    let ratio = inclination_error(&nwu(&filter), &truth) / initial;
+    assert!(
+        (ratio - (-1.0f64).exp()).abs() < 0.03,
+        "decayed to {ratio} after τ"
+    );
 }

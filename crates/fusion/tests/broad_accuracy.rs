@@ -9,7 +9,7 @@ use mocap_fusion::broad::{BroadRmse, BroadRow, broad_rmse, parse_broad, run_broa
 use mocap_fusion::{DEFAULT_MADGWICK_BETA, Real, Settings};
 
 /// Mean total RMSE the robust mode reaches (degrees), measured with the `broad` example.
-const ROBUST_REACHED_DEG: f64 = 2.26;
+const ROBUST_REACHED_DEG: f64 = 1.49;
 
 fn trials() -> Option<Vec<(String, Vec<BroadRow>)>> {
     let dir = mocap_testdata::shared_data("broad")?;
