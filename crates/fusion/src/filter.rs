@@ -307,7 +307,8 @@ impl<T: Real> Filter<T> {
         if let (Some(gravity_gain), Some(gradient)) = (gravity_gain, &gradient) {
             // Plain descent (heading-only mode: the gradient is gravity's alone).
             rate -= gradient * (gravity_gain * gain);
-            if let Some(direction) = normalised_step(gradient) {
+            let zeta_on = self.robust.as_ref().is_some_and(|r| r.zeta > T::zero());
+            if let Some(direction) = normalised_step(gradient).filter(|_| zeta_on) {
                 self.estimate_bias_with_zeta(&direction, dt);
             }
         } else if let Some(step) = gradient.as_ref().and_then(normalised_step) {
@@ -363,10 +364,10 @@ impl<T: Real> Filter<T> {
             self.heading_initialised = true;
             return Some((mag_unit, to_earth(&self.q_nwu_sensor, &mag_unit)));
         }
-        if let Some(rejection) = self.robust.as_mut().and_then(|r| r.mag.as_mut()) {
-            if !rejection.accept(FieldSignature::new(norm, &field_earth), dt) {
-                return None;
-            }
+        if let Some(rejection) = self.robust.as_mut().and_then(|r| r.mag.as_mut())
+            && !rejection.accept(FieldSignature::new(norm, &field_earth), dt)
+        {
+            return None;
         }
         Some((mag_unit, field_earth))
     }

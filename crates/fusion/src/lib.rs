@@ -27,20 +27,27 @@
 //!
 //! - **Two modes, one update.** [`Settings::madgwick`] is the textbook filter (report eq.
 //!   12, 25–34, 42–46), kept exact so it can be checked sample by sample against an
-//!   independent implementation (the golden test). [`Settings::robust`] (the default) keeps
-//!   Madgwick's gravity step and adds named, separately switchable parts: rest-based
-//!   gyroscope bias estimation, Madgwick's ζ bias term, a heading-only magnetometer
-//!   correction (a disturbed field can turn the heading but never tilt the inclination),
-//!   magnetic-disturbance rejection against a learned magnitude and dip angle, accelerometer
-//!   rejection under strong linear acceleration, and higher gains during start-up.
+//!   independent implementation (the golden test: the `ahrs` Python package, 2e-15 apart).
+//!   [`Settings::robust`] (the default) keeps the gradient of Madgwick's gravity objective
+//!   and adds named, separately switchable parts ([`RobustSettings`]): a plain (not
+//!   normalised) gradient step with a time constant, fed by the accelerometer low-passed in
+//!   the earth frame (where gravity is constant and linear acceleration averages out, the
+//!   idea of VQF); a heading-only magnetometer correction (a disturbed field can turn the
+//!   heading but never tilt the inclination); magnetic-disturbance rejection against a
+//!   learned magnitude and dip angle; rest-based gyroscope bias estimation; Madgwick's ζ;
+//!   accelerometer rejection; higher gains during start-up.
+//! - **Measured, one parameter set.** Mean total RMSE over the 13 BROAD trials: textbook
+//!   (β = 0.1 rad/s) 4.58°, robust 1.49° (VQF: 2.41°). Each default in [`RobustSettings`]
+//!   says what switching it off costs.
 //! - **Real timestamps.** [`Filter::update`] takes each sample's time (f64 seconds) and
-//!   integrates over the measured period, because garment nodes jitter; dt ≤ 0 or a
-//!   non-finite gyroscope reading is an [`UpdateError`] and the state is unchanged.
+//!   integrates over the measured period, because garment nodes jitter; dt ≤ 0, a
+//!   non-finite time or gyroscope reading is an [`UpdateError`] and the state is unchanged.
 //!   [`Filter::update_with_period`] takes an explicit period instead.
 //! - **Explicit frames.** The filter runs in NWU (x magnetic north, z up) like Madgwick's;
 //!   [`EarthFrame`] converts at the boundary, `q_enu_sensor = q_z(+90°) ⊗ q_nwu_sensor`.
 //! - **Allocation-free and generic.** The state is a handful of scalars of a [`Real`]
-//!   type (`f32` or `f64`); the update is straight-line arithmetic.
+//!   type (`f32` or `f64`); the update is straight-line arithmetic with one reciprocal
+//!   square root per normalisation.
 //!
 //! [`broad`] reads BROAD trials and computes the benchmark's error metric, for the example,
 //! the accuracy tests and the bench.

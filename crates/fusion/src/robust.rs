@@ -276,7 +276,7 @@ mod tests {
         let accepted = (0..steps + 2)
             .filter(|_| mag.accept(field(80.0, 50.0), dt))
             .count();
-        assert!(accepted >= 1 && accepted <= 3, "{accepted}");
+        assert!((1..=3).contains(&accepted), "{accepted}");
         assert!(mag.accept(field(80.0, 50.0), dt));
     }
 }
