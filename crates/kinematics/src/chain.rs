@@ -3,7 +3,7 @@
 
 use nalgebra::UnitQuaternion;
 
-use crate::quat::QuaternionMean;
+use crate::quat::{QuaternionMean, mean_of_two};
 use crate::shape::{LengthMismatch, Per, check_per};
 use crate::skeleton::Skeleton;
 
@@ -44,7 +44,8 @@ pub enum ChainError {
 /// `q_earth_sensor_k · q_segment_sensor_k⁻¹`; the segment orientation is their weighted
 /// quaternion average (Markley's eigenvector method, [`QuaternionMean`]) with the per-IMU
 /// weights of [`RotationChain::set_imu_weight`] (all 1 at first; 0 leaves an IMU out). A
-/// later estimator can lower the weight of a sensor it believes has slipped.
+/// later estimator can lower the weight of a sensor it believes has slipped. Two equally
+/// weighted IMUs that disagree by exactly 180° have no mean: the segment is then `None`.
 #[derive(Debug, Clone)]
 pub struct RotationChain {
     skeleton: Skeleton,
@@ -203,36 +204,32 @@ impl RotationChain {
         Ok(())
     }
 
-    /// One segment's orientation from its IMUs: the single estimate when one is usable, the
-    /// weighted Markley average when several are.
+    /// One segment's orientation from its IMUs: the single estimate when one is usable,
+    /// Markley's weighted average when several are (in closed form for two).
     fn combine(
         &self,
         segment: usize,
         q_earth_sensor: &[Option<Rotation>],
         q_segment_sensor: &[Rotation],
     ) -> Option<Rotation> {
-        let mut single = None;
-        let mut mean = QuaternionMean::new();
-        let mut usable = 0;
-        for imu in self.skeleton.imu_range(segment) {
+        let mut estimates = self.skeleton.imu_range(segment).filter_map(|imu| {
             let weight = self.imu_weights[imu];
-            let Some(q_earth_sensor) = q_earth_sensor[imu] else {
-                continue;
-            };
-            if weight <= 0.0 {
-                continue;
-            }
-            let estimate = q_earth_sensor * q_segment_sensor[imu].inverse();
-            single = Some(estimate);
-            usable += 1;
-            // Weights are validated by `set_imu_weight`, so `add` cannot fail here.
-            let _ = mean.add(&estimate, weight);
+            let q_earth_sensor = q_earth_sensor[imu].filter(|_| weight > 0.0)?;
+            Some((q_earth_sensor * q_segment_sensor[imu].inverse(), weight))
+        });
+        let (q1, w1) = estimates.next()?;
+        let Some((q2, w2)) = estimates.next() else {
+            return Some(q1);
+        };
+        let Some(third) = estimates.next() else {
+            return mean_of_two(&q1, w1, &q2, w2);
+        };
+        let mut mean = QuaternionMean::new();
+        // Weights are validated by `set_imu_weight`, so `add` cannot fail here.
+        for (q, weight) in [(q1, w1), (q2, w2), third].into_iter().chain(estimates) {
+            let _ = mean.add(&q, weight);
         }
-        match usable {
-            0 => None,
-            1 => single,
-            _ => mean.mean(),
-        }
+        mean.mean()
     }
 }
 

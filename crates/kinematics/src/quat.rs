@@ -133,6 +133,29 @@ impl QuaternionMean {
     }
 }
 
+/// Markley's weighted mean of exactly two rotations in closed form (Markley et al. 2007,
+/// Eq. 19–20): the same eigenvector as [`QuaternionMean`] without the 4×4 eigen-solve, which is
+/// what a segment with two IMUs needs every frame. `None` when the mean is undefined (equal
+/// weights on rotations 180° apart) or no weight is positive; weights must be finite, ≥ 0.
+pub(crate) fn mean_of_two(
+    q1: &UnitQuaternion<f64>,
+    w1: f64,
+    q2: &UnitQuaternion<f64>,
+    w2: f64,
+) -> Option<UnitQuaternion<f64>> {
+    let dot = q1.coords.dot(&q2.coords);
+    let z = ((w1 - w2).powi(2) + 4.0 * w1 * w2 * dot * dot).sqrt();
+    if z <= f64::EPSILON * (w1 + w2) {
+        return None;
+    }
+    let denominator = z * (w1 + w2 + z);
+    let a1 = (w1 * (w1 - w2 + z) / denominator).max(0.0).sqrt();
+    let a2 = (w2 * (w2 - w1 + z) / denominator).max(0.0).sqrt() * dot.signum();
+    Some(UnitQuaternion::new_normalize(
+        q1.quaternion() * a1 + q2.quaternion() * a2,
+    ))
+}
+
 /// Serde adapters that write rotations as `[w, x, y, z]` (nalgebra's own serde order is
 /// `[x, y, z, w]`). Use with `#[serde(with = "mocap_kinematics::wxyz")]` on a
 /// `UnitQuaternion<f64>`, or `wxyz::vec` on a `Vec<UnitQuaternion<f64>>`. Reading applies
@@ -233,6 +256,37 @@ mod tests {
         assert!((q.scaled_axis().z - expected).abs() < 1e-12);
         assert!(q.scaled_axis().xy().norm() < 1e-12);
         assert_eq!(mean.total_weight(), 4.0);
+    }
+
+    #[test]
+    fn closed_form_mean_of_two_matches_the_eigenvector_method() {
+        let rotations = [
+            UnitQuaternion::from_euler_angles(0.3, -1.2, 2.0),
+            UnitQuaternion::from_euler_angles(-2.9, 0.4, 0.1),
+            UnitQuaternion::from_euler_angles(1.0, 1.0, -3.0),
+            UnitQuaternion::from_euler_angles(0.31, -1.19, 2.02),
+        ];
+        for (i, q1) in rotations.iter().enumerate() {
+            for q2 in &rotations[i + 1..] {
+                // Both signs of q2: the mean must not care.
+                let minus_q2 = UnitQuaternion::new_unchecked(-*q2.quaternion());
+                for q2 in [*q2, minus_q2] {
+                    for (w1, w2) in [(1.0, 1.0), (0.2, 1.7), (3.0, 0.0)] {
+                        let mut reference = QuaternionMean::new();
+                        reference.add(q1, w1).unwrap();
+                        reference.add(&q2, w2).unwrap();
+                        let reference = reference.mean().unwrap();
+                        let closed = mean_of_two(q1, w1, &q2, w2).unwrap();
+                        assert!(closed.angle_to(&reference) < 1e-9, "{w1} {w2}");
+                    }
+                }
+            }
+        }
+        let half_turn = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        assert_eq!(
+            mean_of_two(&UnitQuaternion::identity(), 1.0, &half_turn, 1.0),
+            None
+        );
     }
 
     #[test]
