@@ -237,6 +237,12 @@ impl RetargetedClip {
             return Err(RetargetError::TimeOutOfRange { time_s, duration_s });
         }
         let position = (time_s / self.frame_time_s).max(0.0);
+        // On a frame (to rounding), return it exactly rather than a slerp of it.
+        let nearest = position.round();
+        if (position - nearest).abs() < 1e-9 {
+            let index = (nearest as usize).min(self.frames.len() - 1);
+            return Ok(self.frames[index].clone());
+        }
         let before = (position.floor() as usize).min(self.frames.len().saturating_sub(2));
         let after = (before + 1).min(self.frames.len() - 1);
         let fraction = (position - before as f64).clamp(0.0, 1.0);

@@ -3,7 +3,7 @@
 mod common;
 
 use mocap_bvh::{RetargetSettings, Segment};
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 
 use common::*;
 
@@ -29,6 +29,10 @@ fn walking_excerpts_look_like_walking() {
         pelvis_faces_travel(clip, name, 20.0);
         head_above_pelvis(clip, name);
         knees_hinge_about_y(clip, name, 40.0);
+        hinges_about(clip, name, Segment::LeftShank, Vector3::y(), 2.0);
+        hinges_about(clip, name, Segment::RightShank, Vector3::y(), 2.0);
+        hinges_about(clip, name, Segment::LeftForearm, Vector3::z(), 2.0);
+        hinges_about(clip, name, Segment::RightForearm, Vector3::z(), 2.0);
         left_leg_left_of_right(clip, name);
         elbows_flex_one_way(clip, name);
     }
@@ -78,9 +82,15 @@ fn the_prepended_t_pose_is_dropped_and_is_a_t_pose() {
     assert_eq!(with_t_pose.dropped_leading_frames(), 0);
     let t_pose = &with_t_pose.frames()[0];
     for joint in with_t_pose.joint_rotations(t_pose) {
-        let angle = joint.q_parent_child.angle().to_degrees();
-        // Knees (8.7°), wrists (9.4°) and ankles (8.2°) bend a little in the rig's T-pose,
-        // where our bones follow the rig's; torso, shoulders and elbows are straight.
+        // The rig's T-pose turns the upper arms 30° about their bones from ours (see
+        // rigs/cmu.toml: our elbows hinge about z); knees (8.7°), wrists (9.4°) and ankles
+        // (8.2°) bend a little in it; the torso and elbows are straight.
+        let expected = match joint.child {
+            Segment::LeftUpperArm | Segment::RightUpperArm => {
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -30f64.to_radians())
+            }
+            _ => UnitQuaternion::identity(),
+        };
         let tolerance = match joint.child {
             Segment::Chest
             | Segment::Pelvis
@@ -90,18 +100,33 @@ fn the_prepended_t_pose_is_dropped_and_is_a_t_pose() {
             | Segment::RightForearm => 1.5,
             _ => 10.0,
         };
+        let angle = joint.q_parent_child.angle_to(&expected).to_degrees();
         assert!(
             angle <= tolerance,
-            "{}: {angle:.1}° in the T-pose",
+            "{}: {angle:.1}° off in the T-pose",
             joint.child
         );
     }
-    // Every segment frame is (within those angles) the heading frame: x forward, y left, z up.
+    // So every bone points its T-pose way (the heading frame faces +x), and every segment
+    // off the arms is the heading frame itself, within those angles.
     for (segment, q_world_segment) in with_t_pose.segments().iter().zip(&t_pose.q_world_segment) {
+        let bone = q_world_segment * segment.bone_direction();
+        let off = bone.angle(&segment.bone_direction()).to_degrees();
+        assert!(
+            off <= 10.0,
+            "{segment}: bone {off:.1}° off its T-pose direction"
+        );
+        let arm = [
+            Segment::LeftUpperArm,
+            Segment::LeftForearm,
+            Segment::LeftHand,
+        ]
+        .iter()
+        .any(|arm| *arm == *segment || arm.mirror() == *segment);
         let angle = q_world_segment.angle().to_degrees();
         assert!(
-            angle <= 10.0,
-            "{segment}: {angle:.1}° from the heading frame in the T-pose"
+            arm || angle <= 10.0,
+            "{segment}: {angle:.1}° from the heading frame"
         );
     }
     let hand_height = |segment| with_t_pose.joint_position_m(0, segment).unwrap().z;

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use mocap_bvh::{Bvh, ClipFrame, RetargetSettings, RetargetedClip, RigMapping, Segment, retarget};
-use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Matrix3, SymmetricEigen, UnitQuaternion, Vector2, Vector3};
 
 /// Parses and retargets a clip with the built-in CMU mapping.
 pub fn load(path: &Path, settings: &RetargetSettings) -> (Bvh, RetargetedClip) {
@@ -121,20 +121,21 @@ pub fn knees_hinge_about_y(clip: &RetargetedClip, name: &str, min_peak_deg: f64)
     }
 }
 
-/// Thighs and shanks point down in every frame, and the left hip and knee stay to the left
-/// of the right ones (along the pelvis's y axis).
+/// Thighs point down within 53° of the vertical and shanks below the horizontal (in swing the
+/// shank trails far back) in every frame, and the left hip and knee stay to the left of the
+/// right ones (along the pelvis's y axis).
 pub fn left_leg_left_of_right(clip: &RetargetedClip, name: &str) {
     let pelvis = slot(clip, Segment::Pelvis);
     for (index, frame) in clip.frames().iter().enumerate() {
-        for leg in [
-            Segment::LeftThigh,
-            Segment::LeftShank,
-            Segment::RightThigh,
-            Segment::RightShank,
+        for (leg, highest) in [
+            (Segment::LeftThigh, -0.6),
+            (Segment::RightThigh, -0.6),
+            (Segment::LeftShank, -0.2),
+            (Segment::RightShank, -0.2),
         ] {
             let bone = frame.q_world_segment[slot(clip, leg)] * leg.bone_direction();
             assert!(
-                bone.z < -0.5,
+                bone.z < highest,
                 "{name}: frame {index}: {leg} points {bone:?}"
             );
         }
@@ -154,9 +155,10 @@ pub fn left_leg_left_of_right(clip: &RetargetedClip, name: &str) {
     }
 }
 
-/// In flat stance (the foot joint within 3 cm of its lowest point and slower than 0.15 m/s)
-/// the foot frame is level: the median pitch of its x axis off the horizontal is below
-/// `pitch_tolerance_deg`, and the median tilt of its z axis (pitch and roll) below twice that.
+/// In flat stance (the foot joint slower than 0.25 m/s; heights would not do, some walks
+/// climb a slope) the foot frame is level: the median pitch of its x axis off the horizontal
+/// is below `pitch_tolerance_deg`, and the median tilt of its z axis (pitch and roll) below
+/// twice that.
 pub fn feet_flat_in_stance(clip: &RetargetedClip, name: &str, pitch_tolerance_deg: f64) {
     let frames = clip.frames();
     let median = |mut values: Vec<f64>| {
@@ -165,16 +167,11 @@ pub fn feet_flat_in_stance(clip: &RetargetedClip, name: &str, pitch_tolerance_de
     };
     for foot in [Segment::LeftFoot, Segment::RightFoot] {
         let slot = slot(clip, foot);
-        let lowest = frames
-            .iter()
-            .map(|frame| frame.joint_position_m[slot].z)
-            .fold(f64::INFINITY, f64::min);
         let stance: Vec<UnitQuaternion<f64>> = (1..frames.len() - 1)
             .filter(|&index| {
                 let step = frames[index + 1].joint_position_m[slot]
                     - frames[index - 1].joint_position_m[slot];
-                step.norm() / (2.0 * clip.frame_time_s()) < 0.15
-                    && frames[index].joint_position_m[slot].z < lowest + 0.03
+                step.norm() / (2.0 * clip.frame_time_s()) < 0.25
             })
             .map(|index| frames[index].q_world_segment[slot])
             .collect();
@@ -292,4 +289,38 @@ pub fn bones_follow_rig(bvh: &Bvh, clip: &RetargetedClip, tolerance_deg: f64) ->
         }
     }
     worst
+}
+
+/// A joint is a hinge about `axis` (of our segment frames) when its rotation vectors over a
+/// clip vary along one direction (over 99% of the variance) within `tolerance_deg` of it.
+pub fn hinges_about(
+    clip: &RetargetedClip,
+    name: &str,
+    child: Segment,
+    axis: Vector3<f64>,
+    tolerance_deg: f64,
+) {
+    let rotations: Vec<Vector3<f64>> = clip
+        .frames()
+        .iter()
+        .map(|frame| rotation_vector_deg(&joint(clip, frame, child)))
+        .collect();
+    let mean = rotations.iter().sum::<Vector3<f64>>() / rotations.len() as f64;
+    let covariance: Matrix3<f64> = rotations
+        .iter()
+        .map(|rotation| (rotation - mean) * (rotation - mean).transpose())
+        .sum();
+    let eigen = SymmetricEigen::new(covariance);
+    let largest = eigen.eigenvalues.imax();
+    let principal = eigen.eigenvectors.column(largest).into_owned();
+    let share = eigen.eigenvalues[largest] / eigen.eigenvalues.sum();
+    let off_axis = principal
+        .angle(&axis)
+        .min(principal.angle(&-axis))
+        .to_degrees();
+    assert!(
+        off_axis <= tolerance_deg && share > 0.99,
+        "{name}: {} turns about {principal:?}, {off_axis:.1}° off {axis:?}, with {share:.3} of its variance",
+        child.joint_name().unwrap_or("?")
+    );
 }
