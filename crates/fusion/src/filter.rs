@@ -62,12 +62,23 @@ pub struct Status {
     /// The magnetometer correction was skipped: no reading, a degenerate one, or a
     /// magnetic disturbance.
     pub mag_rejected: bool,
+    /// The disturbance detector (robust mode) rejected the latest field.
+    pub mag_disturbed: bool,
     /// The gyroscope bias being subtracted, rad/s, sensor frame.
     pub gyro_bias_rad_per_s: [f64; 3],
-    /// The learned reference field: magnitude (sensor units, µT) and dip angle (rad).
-    pub mag_reference: Option<(f64, f64)>,
+    /// The learned reference field (robust mode, after the first field).
+    pub mag_reference: Option<FieldReference>,
     /// Samples accepted since construction or [`Filter::reset`].
     pub samples: u64,
+}
+
+/// The undisturbed field the magnetic disturbance detector compares against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FieldReference {
+    /// Magnitude, in the magnetometer's units (µT by convention).
+    pub magnitude_ut: f64,
+    /// Dip (inclination) angle, rad, positive when the field points below the horizon.
+    pub dip_rad: f64,
 }
 
 /// Madgwick's gradient-descent orientation filter (Madgwick 2010 report; Madgwick,
@@ -88,6 +99,7 @@ pub struct Filter<T: Real> {
     gyro_bias: Vector3<T>,
     accel_rejected: bool,
     mag_rejected: bool,
+    mag_disturbed: bool,
     samples: u64,
 }
 
@@ -122,6 +134,11 @@ impl<T: Real> Filter<T> {
     /// A filter with validated `settings`, not yet initialised.
     pub fn new(settings: Settings) -> Result<Self, SettingsError> {
         settings.validate()?;
+        Ok(Filter::with_valid(settings))
+    }
+
+    /// The filter for settings that passed [`Settings::validate`].
+    fn with_valid(settings: Settings) -> Self {
         let robust = settings.robust.as_ref().map(|r| Robust {
             gravity_gain: r.gravity_time_constant_s.map(|tau| T::of(0.25 / tau)),
             heading_rate: r.heading_time_constant_s.map(|tau| T::of(1.0 / tau)),
@@ -132,7 +149,7 @@ impl<T: Real> Filter<T> {
             zeta: T::of(r.zeta_rad_per_s2),
             accel_window: r.accel_rejection.as_ref().map(|s| {
                 (
-                    T::of(s.gravity_m_per_s2 - s.tolerance_m_per_s2),
+                    T::of((s.gravity_m_per_s2 - s.tolerance_m_per_s2).max(0.0)),
                     T::of(s.gravity_m_per_s2 + s.tolerance_m_per_s2),
                 )
             }),
@@ -146,7 +163,7 @@ impl<T: Real> Filter<T> {
                 .as_ref()
                 .map(|s| MagRejection::new(MagRejectionParams::new(s))),
         });
-        Ok(Filter {
+        Filter {
             beta: T::of(settings.beta_rad_per_s),
             settings,
             robust,
@@ -158,8 +175,9 @@ impl<T: Real> Filter<T> {
             gyro_bias: Vector3::zeros(),
             accel_rejected: false,
             mag_rejected: false,
+            mag_disturbed: false,
             samples: 0,
-        })
+        }
     }
 
     /// The settings this filter was built with.
@@ -169,8 +187,7 @@ impl<T: Real> Filter<T> {
 
     /// Forgets everything learned: orientation, bias, references, the last timestamp.
     pub fn reset(&mut self) {
-        *self =
-            Filter::new(self.settings.clone()).expect("settings were validated at construction");
+        *self = Filter::with_valid(self.settings.clone());
     }
 
     /// Sensor-to-`frame` orientation, `None` before initialisation.
@@ -198,6 +215,7 @@ impl<T: Real> Filter<T> {
                 .is_some_and(|rest| rest.resting),
             accel_rejected: self.accel_rejected,
             mag_rejected: self.mag_rejected,
+            mag_disturbed: self.mag_disturbed,
             gyro_bias_rad_per_s: [
                 self.gyro_bias.x.to_f64(),
                 self.gyro_bias.y.to_f64(),
@@ -206,7 +224,10 @@ impl<T: Real> Filter<T> {
             mag_reference: robust
                 .and_then(|r| r.mag.as_ref())
                 .and_then(|m| m.reference)
-                .map(|f| (f.norm.to_f64(), f.dip.to_f64())),
+                .map(|f| FieldReference {
+                    magnitude_ut: f.norm.to_f64(),
+                    dip_rad: f.dip.to_f64(),
+                }),
             samples: self.samples,
         }
     }
@@ -286,6 +307,7 @@ impl<T: Real> Filter<T> {
         let mut rate = gyro_rate(&self.q_nwu_sensor, &(gyro - self.gyro_bias));
         // 3. Which corrections this sample may apply.
         let accel_unit = self.usable_accel(accel, dt);
+        self.mag_disturbed = false;
         let mag = sample
             .mag_ut
             .as_ref()
@@ -367,6 +389,7 @@ impl<T: Real> Filter<T> {
         if let Some(rejection) = self.robust.as_mut().and_then(|r| r.mag.as_mut())
             && !rejection.accept(FieldSignature::new(norm, &field_earth), dt)
         {
+            self.mag_disturbed = true;
             return None;
         }
         Some((mag_unit, field_earth))

@@ -64,7 +64,7 @@ mod settings;
 pub mod broad;
 
 pub use error::{SettingsError, UpdateError};
-pub use filter::{Filter, Sample, Status};
+pub use filter::{FieldReference, Filter, Sample, Status};
 pub use frame::EarthFrame;
 pub use real::Real;
 pub use settings::{

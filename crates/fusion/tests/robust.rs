@@ -23,7 +23,8 @@ fn run_disturbance(
         let mut sample = reading(truth, Vector3::zeros());
         if (30.0..40.0).contains(&t) {
             sample.mag_ut = sample.mag_ut.map(|m| m + disturb);
-            rejected_during &= filter.status().mag_rejected || t < 30.02;
+            let status = filter.status();
+            rejected_during &= (status.mag_rejected && status.mag_disturbed) || t < 30.02;
         }
         filter.update(t, &sample).unwrap();
         if t < 10.0 {
@@ -48,6 +49,20 @@ fn magnetic_disturbance_is_rejected_and_recovers() {
     let (worst, _, rejected_during, rejected_after) =
         run_disturbance(Settings::robust(), &truth, disturb);
     assert!(rejected_during, "the disturbed field must be rejected");
+    // The reference is the undisturbed field: 49.2 µT, dip atan(45/20) = 66.0°.
+    let mut filter = Filter::<f64>::new(Settings::robust()).unwrap();
+    for k in 0..100 {
+        filter
+            .update(k as f64 * DT, &reading(&truth, Vector3::zeros()))
+            .unwrap();
+    }
+    let reference = filter.status().mag_reference.unwrap();
+    assert!((reference.magnitude_ut - field_nwu().norm()).abs() < 1e-9);
+    assert!(
+        (reference.dip_rad - (45.0f64 / 20.0).atan()).abs() < 1e-3,
+        "{reference:?}"
+    );
+    assert!(!filter.status().mag_disturbed);
     assert!(
         !rejected_after,
         "the field is accepted again once it returns"
