@@ -12,6 +12,7 @@
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
@@ -32,8 +33,9 @@ struct Args {
     /// Filter mode.
     #[arg(long, value_enum, default_value_t = Mode::Robust)]
     mode: Mode,
-    /// Madgwick's β, rad/s (default: the mode's default).
-    #[arg(long)]
+    /// Madgwick's β, rad/s (madgwick default 0.1). In robust mode it replaces the plain
+    /// gravity step (time constant 2.5 s) by Madgwick's normalised step with this β.
+    #[arg(long, allow_negative_numbers = true)]
     beta: Option<f64>,
     /// Folder for per-trial `t_s,qw,qx,qy,qz` files (sensor to ENU).
     #[arg(long)]
@@ -43,23 +45,39 @@ struct Args {
     files: Vec<PathBuf>,
 }
 
-fn main() -> Result<()> {
-    let args = Args::parse();
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<()> {
     let mut settings = match args.mode {
         Mode::Madgwick => Settings::madgwick(DEFAULT_MADGWICK_BETA),
         Mode::Robust => Settings::robust(),
     };
     if let Some(beta) = args.beta {
         settings.beta_rad_per_s = beta;
+        if let Some(robust) = settings.robust.as_mut() {
+            robust.gravity_time_constant_s = None;
+        }
     }
     settings.validate().context("invalid settings")?;
     if let Some(dir) = &args.quat_out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    println!(
-        "mode {:?}, beta {} rad/s",
-        args.mode, settings.beta_rad_per_s
-    );
+    let gravity_step = match settings.robust.as_ref().map(|r| r.gravity_time_constant_s) {
+        Some(Some(tau)) => format!("plain gradient step, time constant {tau} s"),
+        _ => format!(
+            "normalised gradient step, beta {} rad/s",
+            settings.beta_rad_per_s
+        ),
+    };
+    println!("mode {:?}: {gravity_step}", args.mode);
     let mut all = Vec::new();
     for path in &args.files {
         let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
