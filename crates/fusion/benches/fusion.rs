@@ -1,13 +1,15 @@
-//! Time of one MARG update on real BROAD samples (the committed fixture slice), in f32 and
-//! f64, for the textbook and the robust mode.
+//! Time of one MARG update on real BROAD samples (the committed fixture slice: rest, then
+//! fast rotation), in f32 and f64, for the textbook and the robust mode. Criterion's
+//! "time" is per update: each iteration is one `Filter::update` call with its timestamp.
 //!
 //! `cargo bench -p mocap-fusion --bench fusion`
 
 use std::fs::File;
 use std::hint::black_box;
 use std::io::BufReader;
+use std::time::{Duration, Instant};
 
-use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{Criterion, criterion_group, criterion_main};
 use mocap_fusion::broad::{BroadRow, parse_broad};
 use mocap_fusion::{DEFAULT_MADGWICK_BETA, Filter, Real, Sample, Settings};
 
@@ -19,29 +21,35 @@ fn rows() -> Vec<BroadRow> {
     parse_broad(BufReader::new(file)).expect("fixture parses")
 }
 
-/// Runs one update per sample over the whole slice, so the figure is per real sample
-/// (rest and fast motion alike), timestamps included.
+/// Cycles through the slice, one update per iteration; each lap shifts the timestamps by
+/// the slice's length so time keeps increasing.
 fn bench_mode<T: Real>(c: &mut Criterion, id: &str, settings: Settings, rows: &[BroadRow]) {
     let samples: Vec<(f64, Sample<T>)> = rows.iter().map(|r| (r.t_s, r.sample())).collect();
-    let mut warm = Filter::<T>::new(settings).expect("valid settings");
-    warm.update(samples[0].0, &samples[0].1)
-        .expect("first sample");
-    let mut group = c.benchmark_group("marg_update");
-    group.throughput(Throughput::Elements(samples.len() as u64 - 1));
-    group.bench_function(id, |b| {
-        b.iter_batched_ref(
-            || warm.clone(),
-            |filter| {
-                for (t_s, sample) in &samples[1..] {
-                    filter
-                        .update(black_box(*t_s), black_box(sample))
-                        .expect("valid sample");
+    let lap_s = samples[samples.len() - 1].0 - samples[0].0 + (samples[1].0 - samples[0].0);
+    c.bench_function(&format!("marg_update/{id}"), |b| {
+        b.iter_custom(|iterations| {
+            let mut filter = Filter::<T>::new(settings.clone()).expect("valid settings");
+            filter
+                .update(samples[0].0, &samples[0].1)
+                .expect("first sample");
+            let (mut index, mut offset_s) = (1, 0.0);
+            let start = Instant::now();
+            for _ in 0..iterations {
+                if index == samples.len() {
+                    index = 0;
+                    offset_s += lap_s;
                 }
-            },
-            BatchSize::SmallInput,
-        )
+                let (t_s, sample) = &samples[index];
+                filter
+                    .update(black_box(t_s + offset_s), black_box(sample))
+                    .expect("valid sample");
+                index += 1;
+            }
+            let elapsed: Duration = start.elapsed();
+            black_box(filter.status());
+            elapsed
+        })
     });
-    group.finish();
 }
 
 fn fusion(c: &mut Criterion) {
