@@ -3,7 +3,7 @@
 //! Orientation of one IMU from its gyroscope, accelerometer and (optionally) magnetometer:
 //! Madgwick's gradient-descent filter (S. Madgwick, "An efficient orientation filter for
 //! inertial and inertial/magnetic sensor arrays", report, 2010; Madgwick, Harrison,
-//! Vaidyanathan, ICORR 2011 — the paper's ref. [19]), in `f32` or `f64`, with a robust mode
+//! Vaidyanathan, ICORR 2011 — the paper's ref. \[19\]), in `f32` or `f64`, with a robust mode
 //! for sensors sewn into loose clothes.
 //!
 //! ```

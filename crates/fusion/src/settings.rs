@@ -9,13 +9,16 @@ use crate::SettingsError;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
     /// Madgwick's β, rad/s: the rate of the normalised gradient-descent correction
-    /// (report eq. 42). In robust mode it weights the accelerometer (gravity) step only.
+    /// (report eq. 42–44). In robust mode it applies only when
+    /// [`RobustSettings::gravity_time_constant_s`] is `None`, and then to gravity alone.
     pub beta_rad_per_s: f64,
     /// `None`: the textbook filter. `Some`: the robust additions, each switchable.
     pub robust: Option<RobustSettings>,
 }
 
-/// Madgwick's β that this crate defaults to for the textbook filter, rad/s.
+/// Madgwick's β that this crate defaults to for the textbook filter, rad/s (4.58° mean total
+/// RMSE on the 13 BROAD trials; the often-quoted β = 0.12 gives 4.84°, as the `ahrs`
+/// package's Madgwick does).
 pub const DEFAULT_MADGWICK_BETA: f64 = 0.1;
 
 impl Settings {
@@ -66,27 +69,29 @@ pub struct RobustSettings {
     /// Time constant of a low-pass applied to the accelerometer in the earth frame, s, before
     /// it corrects the inclination: gravity is constant there while linear acceleration
     /// averages out (the idea of VQF, Laidig & Seel 2023). `None` uses each raw reading.
-    /// Default 2 s (without it: 2.26°).
+    /// Default 2 s (without it: 3.84°).
     pub accel_earth_lowpass_s: Option<f64>,
     /// `Some(τ)`: the magnetometer corrects only the heading, by a rotation about earth-up
     /// at `heading error / τ` (τ in s), so a disturbed field can turn the heading but never
-    /// tilt the inclination. `None`: Madgwick's full MARG gradient. Default 20 s.
+    /// tilt the inclination. `None`: Madgwick's full MARG gradient (1.77°). Default 20 s.
     pub heading_time_constant_s: Option<f64>,
-    /// Higher gains for the first seconds after initialisation.
+    /// Higher gains for the first seconds after initialisation, for starts in motion (no
+    /// effect on BROAD, whose trials start at rest).
     pub startup: Option<StartupSettings>,
-    /// Gyroscope bias estimation while the sensor rests (without it: 5.2°).
+    /// Gyroscope bias estimation while the sensor rests (without it: 4.24°).
     pub rest_bias: Option<RestBiasSettings>,
     /// Madgwick's ζ (report eq. 47–48), rad/s²: integral gain of the gyroscope bias driven by
-    /// the gradient's direction. 0 switches it off (the default: any ζ > 0 raised the BROAD
-    /// error, and with the heading-only correction the gradient only sees gravity).
+    /// the gradient's direction. 0 switches it off: the default, as ζ = 0.001 rad/s² raised
+    /// the error to 2.06° (ζ = 0.0001: 1.50°); with the heading-only correction the gradient
+    /// only carries gravity, so ζ cannot see a bias about the vertical.
     pub zeta_rad_per_s2: f64,
     /// Rejection of the magnetometer while the field departs from its learned reference
-    /// (without it: 3.0°).
+    /// (without it: 2.33°).
     pub mag_rejection: Option<MagRejectionSettings>,
     /// Rejection of the accelerometer during strong linear acceleration. Off by default:
     /// dropping exactly the strongly accelerated samples leaves a biased subset (and spoils
     /// the earth-frame low-pass, which relies on linear acceleration averaging to zero);
-    /// on BROAD it raised the error from 1.5° to 4.0° (1 m/s² window).
+    /// on BROAD it raised the error from 1.49° to 4.60° (1 m/s² window; 3 m/s²: 7.91°).
     pub accel_rejection: Option<AccelRejectionSettings>,
 }
 
