@@ -16,6 +16,11 @@
 //!    [`RetargetedClip::joint_rotations`] gives `q_parent_child` for the tree rooted at the
 //!    head.
 //!
+//! Some conversions prepend a pose the clip then jumps away from (CMU 007_03 to 007_12 open
+//! with the rig's T-pose at the origin); [`retarget`] drops such leading frames
+//! ([`RetargetSettings::max_pelvis_speed_m_s`]). Some clips carry a joint that flips for a
+//! frame or two (several CMU dance clips); [`RetargetedClip::fastest_rotation`] finds them.
+//!
 //! ```
 //! use mocap_bvh::{Bvh, RetargetSettings, RigMapping, Segment, retarget};
 //!
@@ -44,24 +49,28 @@
 //! +y, right arm −y, legs −z, feet +x). The positions are the BVH joints' (the mapped joint of
 //! each segment), not our segment origins, which the simulator derives from its own body.
 //!
-//! # Design decision: our own parser, and alignment from local axes
+//! # Design decision: our own parser, and alignments stated in the mapping
 //!
 //! The `bvh_anim` crate (0.4) was evaluated on all 61 CMU files and rejected. It reads them
 //! (about 110 MB/s), but it panics on malformed input (a `JOINT` without a name, a second
-//! `HIERARCHY`, a misspelt `End Site` — its source carries a "TODO: Remove panics"), accepts
+//! `HIERARCHY`, a misspelt `End Site`: its source carries a "TODO: Remove panics"), accepts
 //! a `CHANNELS 5` line that lists six channels and `nan` channel values, reads values as
-//! `f32`, and depends on unmaintained 2019-era crates. The reader here is about 300 lines, runs at
-//! 200–300 MB/s (see the bench), checks every count and value, and reports the line.
+//! `f32`, and depends on unmaintained 2019-era crates. The reader here is a few hundred
+//! lines, checks every count and value, reports the line, and parses the largest CMU clip
+//! (4.1 MB) at about 210 MiB/s (`cargo bench -p mocap-bvh`).
 //!
 //! Retargeting needs, for each segment, the fixed rotation from our segment frame to the
-//! BVH joint's local frame. The rig's zero pose cannot provide it: the CMU rig's zero pose
-//! does not stand (its legs point up along the spine). So the mapping states it directly, as
-//! two directions in the joint's local frame: the bone (a local axis, or the offset of a
-//! child joint, which makes the bone exact in every frame) and one twist reference (the
-//! local direction that is the segment's forward, left or up axis in the T-pose). These are
-//! read off the rig once — [`RigMapping`]'s docs say how — and the tests check the result
-//! on real motion: knees hinge about the shank's y axis, elbows about the forearm's z, feet
-//! lie flat in stance, the pelvis faces the direction of travel, left and right mirror.
+//! BVH joint's local frame, including the twist about the bone. The rig's zero pose cannot
+//! provide it (the CMU rig's zero pose does not stand: its legs point up along the spine),
+//! and a recorded T-pose is not in every file. So the mapping states it, as two directions
+//! in the joint's local frame: the bone (a child joint, which makes our bone follow the
+//! rig's exactly in every frame, or a local vector) and one twist reference (the local
+//! direction that is the segment's forward, left or up axis in the T-pose). They are read
+//! off the rig once and checked on real motion by the tests: knees hinge about the shank's
+//! y and elbows about the forearm's z (to 2°, in all 61 clips), feet lie flat in stance,
+//! the pelvis faces the direction of travel, left and right mirror, and the T-pose that
+//! opens ten of the clips comes out as our T-pose. `rigs/cmu.toml` says how each value was
+//! found.
 //!
 //! # The mapping file
 //!
@@ -91,14 +100,19 @@
 //! - All 13 segments of the default skeleton must be mapped; `left_foot` and `right_foot`
 //!   are optional.
 //!
-//! To write a mapping for a new rig: find the up axis and the unit from the file (the head's
-//! height above the feet, in file units); then, for a frame where the subject stands,
-//! print every joint's local axes in the file frame (`q_file_joint` from [`Bvh::pose`]) and
-//! pick, per segment, the local axis or child that runs along the bone and the local axis
-//! that points forward. Then run `cargo run -p mocap-bvh --example inspect -- FILE.bvh
-//! MAP.toml` on a walking clip: the knees should flex about y only and positively, the
-//! pelvis should face the direction of travel, and left and right should mirror.
-//! `rigs/cmu.toml` ([`CMU_MAPPING_TOML`]) documents how its values were found.
+//! To write a mapping for a new rig:
+//!
+//! 1. Find the up axis and the unit from the file: the head joint's height above the feet,
+//!    in file units, along the file axis that grows from feet to head (from [`Bvh::pose`]).
+//! 2. For a frame where the subject stands (or a T-pose frame, if the file has one), print
+//!    every mapped joint's local axes in the file frame (`q_file_joint * x`, …) and pick, per
+//!    segment, the child joint (or local axis) along the bone and the local axis that
+//!    points forward.
+//! 3. Run `cargo run -p mocap-bvh --example inspect -- FILE.bvh MAP.toml` on a walking clip:
+//!    knees flex about y only and positively, elbows about z only; left and right mirror
+//!    (x and z swap sign, y keeps it); `--frame N` on a T-pose frame shows every joint near
+//!    zero. A hinge that turns about a tilted axis means the twist reference is off by that
+//!    tilt: turn it about the bone (as `rigs/cmu.toml` does for the arms).
 #![deny(missing_docs)]
 
 mod bvh;

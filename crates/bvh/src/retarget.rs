@@ -59,7 +59,8 @@ pub fn retarget(
     if bvh.frame_count() == 0 {
         return Err(RetargetError::NoFrames);
     }
-    if !(settings.max_pelvis_speed_m_s > 0.0) {
+    // NaN fails too: it would keep every frame silently.
+    if settings.max_pelvis_speed_m_s.is_nan() || settings.max_pelvis_speed_m_s <= 0.0 {
         return Err(RetargetError::InvalidSpeedLimit {
             max_pelvis_speed_m_s: settings.max_pelvis_speed_m_s,
         });

@@ -91,12 +91,7 @@ fn walking_clips_look_like_walking() {
             fastest.speed_rad_s.to_degrees() < 2000.0,
             "{name}: {fastest:?}"
         );
-        let pelvis = clip.slot(Segment::Pelvis).unwrap();
-        let frames = clip.frames();
-        let travel = (frames[frames.len() - 1].joint_position_m[pelvis]
-            - frames[0].joint_position_m[pelvis])
-            .xy();
-        let speed = travel.norm() / clip.duration_s();
+        let speed = walking_speed_m_s(&clip);
         assert!(
             (0.5..=2.5).contains(&speed),
             "{name}: walks at {speed:.2} m/s"

@@ -45,11 +45,14 @@ fn without_segment(name: &str) -> String {
     format!("{}{}", &CMU_MAPPING_TOML[..start], &CMU_MAPPING_TOML[end..])
 }
 
+/// Recognises the error a case expects.
+type Expected = fn(&MappingError) -> bool;
+
 #[test]
 fn malformed_mappings_give_typed_errors() {
     use MappingError::*;
     #[rustfmt::skip]
-    let cases: Vec<(&str, String, fn(&MappingError) -> bool)> = vec![
+    let cases: Vec<(&str, String, Expected)> = vec![
         ("not TOML", "unit_m = = 1".into(), |error| matches!(error, Toml { .. })),
         ("unknown key", edited("unit_m = 0.01", "unit_m = 0.01\nscale = 2"), |error| matches!(error, Toml { message } if message.contains("scale"))),
         ("missing unit", edited("unit_m = 0.01\n", ""), |error| matches!(error, Toml { message } if message.contains("unit_m"))),

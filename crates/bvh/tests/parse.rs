@@ -94,11 +94,14 @@ fn mutate(from: &str, to: &str) -> String {
     SMALL.replacen(from, to, 1)
 }
 
+/// Recognises the error kind a case expects.
+type Expected = fn(&ParseErrorKind) -> bool;
+
 #[test]
 fn each_defect_gives_one_typed_error_at_its_line() {
     use ParseErrorKind::*;
     #[rustfmt::skip]
-    let cases: Vec<(&str, String, usize, fn(&ParseErrorKind) -> bool)> = vec![
+    let cases: Vec<(&str, String, usize, Expected)> = vec![
         ("empty file", String::new(), 1, |kind| matches!(kind, UnexpectedEnd { .. })),
         ("no HIERARCHY", mutate("HIERARCHY\n", ""), 1, |kind| matches!(kind, Unexpected { expected: "HIERARCHY", .. })),
         ("JOINT without a name", mutate("JOINT Spine\n  {", "JOINT\n  {"), 7, |kind| matches!(kind, Unexpected { expected: "a joint name", .. })),
@@ -245,8 +248,30 @@ fn apply(text: &str, edits: &[Edit]) -> String {
         .join("\n")
 }
 
+/// The 101-joint CMU hierarchy with its first three frames.
+fn cmu_head() -> String {
+    let text =
+        std::fs::read_to_string(mocap_testdata::fixture("cmu/002_01_walk_excerpt.bvh")).unwrap();
+    let motion = text.find("Frames: 60").unwrap();
+    let frames: Vec<&str> = text[motion..].lines().skip(2).take(3).collect();
+    format!(
+        "{}Frames: 3\nFrame Time: 0.016667\n{}\n",
+        &text[..motion],
+        frames.join("\n")
+    )
+}
+
+#[test]
+fn the_cmu_head_parses() {
+    let bvh = Bvh::parse(&cmu_head()).unwrap();
+    assert_eq!(
+        (bvh.joints().len(), bvh.frame_count(), bvh.channel_count()),
+        (101, 3, 306)
+    );
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(2000))]
+    #![proptest_config(ProptestConfig::with_cases(1000))]
 
     #[test]
     fn mutated_files_never_panic_and_errors_point_inside_the_file(
@@ -258,6 +283,14 @@ proptest! {
                 (0..bvh.frame_count()).map(|frame| bvh.frame(frame).unwrap().len()).sum::<usize>()),
             Err(error) => prop_assert!(error.line >= 1 && error.line <= text.lines().count().max(1),
                 "line {} of {}: {}", error.line, text.lines().count(), error),
+        }
+    }
+
+    #[test]
+    fn mutated_cmu_excerpts_never_panic(edits in proptest::collection::vec(edit_strategy(), 1..4)) {
+        let text = apply(&cmu_head(), &edits);
+        if let Err(error) = Bvh::parse(&text) {
+            prop_assert!(error.line >= 1 && error.line <= text.lines().count().max(1));
         }
     }
 

@@ -43,12 +43,8 @@ fn walking_excerpts_look_like_walking() {
 fn walking_speed_and_ground_are_in_metres() {
     // The README gives 1.1-1.6 m/s for the walking clips at 60 fps; feet reach the floor.
     let (_, clip) = walk_007_03(&RetargetSettings::default());
-    let pelvis = clip.slot(Segment::Pelvis).unwrap();
+    let speed = walking_speed_m_s(&clip);
     let frames = clip.frames();
-    let travel = (frames[frames.len() - 1].joint_position_m[pelvis]
-        - frames[0].joint_position_m[pelvis])
-        .xy();
-    let speed = travel.norm() / clip.duration_s();
     assert!((1.0..=1.7).contains(&speed), "walking at {speed:.2} m/s");
     let foot = clip.slot(Segment::LeftFoot).unwrap();
     let lowest_ankle = frames

@@ -41,6 +41,15 @@ pub fn joint(clip: &RetargetedClip, frame: &ClipFrame, child: Segment) -> UnitQu
         .q_parent_child
 }
 
+/// The pelvis joint's mean horizontal speed from the first frame to the last, m/s.
+pub fn walking_speed_m_s(clip: &RetargetedClip) -> f64 {
+    let pelvis = slot(clip, Segment::Pelvis);
+    let frames = clip.frames();
+    let travel =
+        frames[frames.len() - 1].joint_position_m[pelvis] - frames[0].joint_position_m[pelvis];
+    horizontal(&travel).norm() / clip.duration_s()
+}
+
 fn horizontal(vector: &Vector3<f64>) -> Vector2<f64> {
     Vector2::new(vector.x, vector.y)
 }
