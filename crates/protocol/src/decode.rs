@@ -164,7 +164,7 @@ fn read_sample(chunk: &[u8; SAMPLE_LEN]) -> Sample {
 ///
 /// Samples are decoded from the bytes on each access (48 bytes to 11 floats), which costs
 /// less than copying them all out up front and keeps the view allocation-free.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DatagramView<'a> {
     bytes: &'a [u8],
     header: BatchHeader,

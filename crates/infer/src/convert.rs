@@ -1,0 +1,162 @@
+//! Network outputs to rotations, and rotations to training labels.
+//!
+//! Euler angles follow docs/conventions.md: intrinsic Z-Y′-X″, `R = Rz(z)·Ry(y)·Rx(x)`,
+//! stored `[z, y, x]` in radians (nalgebra's `from_euler_angles(x, y, z)`).
+
+use nalgebra::UnitQuaternion;
+
+use crate::error::ConvertError;
+
+/// The metadata value naming the Euler convention of every model output.
+pub const EULER_CONVENTION: &str = "intrinsic_zyx_rad";
+
+/// The rotation of Euler angles `[z, y, x]` (rad), intrinsic Z-Y′-X″.
+pub fn rotation_from_euler_zyx(zyx: [f64; 3]) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(zyx[2], zyx[1], zyx[0])
+}
+
+/// Euler angles `[z, y, x]` (rad) of `rotation`, intrinsic Z-Y′-X″, z and x in (−π, π],
+/// y in [−π/2, π/2].
+pub fn euler_zyx(rotation: &UnitQuaternion<f64>) -> [f64; 3] {
+    let (x, y, z) = rotation.euler_angles();
+    [z, y, x]
+}
+
+/// The hybrid's label for one IMU (paper, Eq. 3 gives `q_segment_sensor`): its
+/// displacement from the nominal mount, `delta = q_segment_sensor_nominal⁻¹ ·
+/// q_segment_sensor`, as Euler `[z, y, x]` (rad).
+pub fn displacement_label(
+    q_segment_sensor_nominal: &UnitQuaternion<f64>,
+    q_segment_sensor: &UnitQuaternion<f64>,
+) -> [f64; 3] {
+    euler_zyx(&(q_segment_sensor_nominal.inverse() * q_segment_sensor))
+}
+
+/// The hybrid's outputs (paper, method 1) as the sensor-to-segment rotations that replace
+/// the calibration values in Eq. 2: `q_segment_sensor = q_segment_sensor_nominal · delta`
+/// for each IMU, in the spec's output order.
+///
+/// `outputs` has 3 values per IMU; `nominal_mounts` and `q_segment_sensor` one per IMU.
+pub fn segment_sensor_rotations(
+    outputs: &[f32],
+    nominal_mounts: &[UnitQuaternion<f64>],
+    q_segment_sensor: &mut [UnitQuaternion<f64>],
+) -> Result<(), ConvertError> {
+    check_len("outputs", outputs.len(), 3 * nominal_mounts.len())?;
+    check_len(
+        "q_segment_sensor",
+        q_segment_sensor.len(),
+        nominal_mounts.len(),
+    )?;
+    for (imu, (nominal, out)) in nominal_mounts
+        .iter()
+        .zip(q_segment_sensor.iter_mut())
+        .enumerate()
+    {
+        *out = nominal * rotation_from_euler_zyx(angles(outputs, imu)?);
+    }
+    Ok(())
+}
+
+/// The end-to-end outputs (paper, method 2) as joint rotations `q_parent_child`, one per
+/// joint in the skeleton's joint order; `outputs` has 3 values per joint.
+pub fn parent_child_rotations(
+    outputs: &[f32],
+    q_parent_child: &mut [UnitQuaternion<f64>],
+) -> Result<(), ConvertError> {
+    check_len("outputs", outputs.len(), 3 * q_parent_child.len())?;
+    for (joint, out) in q_parent_child.iter_mut().enumerate() {
+        *out = rotation_from_euler_zyx(angles(outputs, joint)?);
+    }
+    Ok(())
+}
+
+fn angles(outputs: &[f32], item: usize) -> Result<[f64; 3], ConvertError> {
+    let mut zyx = [0.0; 3];
+    for (axis, value) in zyx.iter_mut().enumerate() {
+        let index = 3 * item + axis;
+        let raw = outputs[index];
+        if !raw.is_finite() {
+            return Err(ConvertError::NotFinite { index, value: raw });
+        }
+        *value = f64::from(raw);
+    }
+    Ok(zyx)
+}
+
+fn check_len(what: &'static str, found: usize, expected: usize) -> Result<(), ConvertError> {
+    if found == expected {
+        Ok(())
+    } else {
+        Err(ConvertError::Length {
+            what,
+            found,
+            expected,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use nalgebra::Vector3;
+    use std::f64::consts::FRAC_PI_2;
+
+    #[test]
+    fn euler_order_is_z_then_y_then_x_about_the_moving_axes() {
+        // Independent reference: compose the three elementary rotations by hand.
+        let [z, y, x] = [0.7, -0.4, 1.9];
+        let by_hand = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), z)
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), y)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), x);
+        let built = rotation_from_euler_zyx([z, y, x]);
+        assert_relative_eq!(built.angle_to(&by_hand), 0.0, epsilon = 1e-12);
+        let back = euler_zyx(&built);
+        assert_relative_eq!(back.as_slice(), [z, y, x].as_slice(), epsilon = 1e-12);
+        // A pure 90° yaw maps body-forward (x) to earth-left (y).
+        let yaw = rotation_from_euler_zyx([FRAC_PI_2, 0.0, 0.0]);
+        assert_relative_eq!(yaw * Vector3::x(), Vector3::y(), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn a_displacement_label_turns_back_into_the_same_mount() {
+        let nominal = [
+            rotation_from_euler_zyx([0.3, 0.1, -2.0]),
+            rotation_from_euler_zyx([-1.0, 0.5, 0.2]),
+        ];
+        let actual = [
+            rotation_from_euler_zyx([0.5, 0.0, -1.7]),
+            rotation_from_euler_zyx([-1.2, 0.4, 0.6]),
+        ];
+        let outputs: Vec<f32> = nominal
+            .iter()
+            .zip(&actual)
+            .flat_map(|(n, a)| displacement_label(n, a).map(|v| v as f32))
+            .collect();
+        let mut mounts = [UnitQuaternion::identity(); 2];
+        segment_sensor_rotations(&outputs, &nominal, &mut mounts).unwrap();
+        for (mount, truth) in mounts.iter().zip(&actual) {
+            // f32 outputs carry ~1e-7 rad of rounding.
+            assert!(mount.angle_to(truth) < 1e-6);
+        }
+    }
+
+    #[test]
+    fn bad_outputs_are_typed_errors() {
+        let mut joints = [UnitQuaternion::identity(); 2];
+        assert_eq!(
+            parent_child_rotations(&[0.0; 5], &mut joints),
+            Err(ConvertError::Length {
+                what: "outputs",
+                found: 5,
+                expected: 6
+            })
+        );
+        let outputs = [0.0, 0.0, 0.0, 0.0, f32::NAN, 0.0];
+        assert!(matches!(
+            parent_child_rotations(&outputs, &mut joints),
+            Err(ConvertError::NotFinite { index: 4, .. })
+        ));
+    }
+}

@@ -1,0 +1,120 @@
+"""Small synthetic datasets in the exact format ``mocap_infer::DatasetWriter`` writes.
+
+For tests and for the committed parity fixture: the writer here mirrors the Rust one field
+for field (``tests/test_dataset.py`` checks that it reproduces a Rust-written fixture byte
+for byte), and :func:`make_learnable_dataset` fills it with a known mapping from a window
+of features to targets that a network can learn.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+from safetensors.numpy import save
+
+from .dataset import FORMAT, FORMAT_VERSION, MANIFEST_FILE, manifest_hash
+from .spec import FeatureSpec
+
+
+def write_dataset(root: str | Path, spec: FeatureSpec, trials: list[dict]) -> str:
+    """Writes ``trials`` (info keys plus arrays ``features``, ``displacement``, ``joints``,
+    ``valid``) and the manifest; returns the manifest hash."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    records = []
+    for trial in trials:
+        valid = np.asarray(trial["valid"], dtype=np.uint8)
+        tensors = {
+            "features": np.asarray(trial["features"], dtype=np.float32),
+            "displacement": np.asarray(trial["displacement"], dtype=np.float32),
+            "joints": np.asarray(trial["joints"], dtype=np.float32),
+            "valid": valid,
+        }
+        encoded = save(tensors)
+        file = f"{trial['trial_id']}.safetensors"
+        (root / file).write_bytes(encoded)
+        records.append(
+            {
+                "file": file,
+                "trial_id": trial["trial_id"],
+                "subject": trial["subject"],
+                "motion": trial["motion"],
+                "preset": trial["preset"],
+                "imus_per_segment": spec.imus_per_segment,
+                "seed": trial["seed"],
+                "split": trial["split"],
+                "frames": int(len(valid)),
+                "valid_frames": int(valid.sum()),
+                "sha256": hashlib.sha256(encoded).hexdigest(),
+            }
+        )
+    manifest = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "feature_spec": spec.document,
+        "feature_spec_hash": spec.hash,
+        "trials": records,
+    }
+    manifest["manifest_hash"] = manifest_hash(manifest)
+    (root / MANIFEST_FILE).write_text(json.dumps(manifest, indent=2) + "\n")
+    return manifest["manifest_hash"]
+
+
+def make_learnable_dataset(
+    root: str | Path,
+    spec: FeatureSpec,
+    *,
+    trials_per_split: dict[str, int] | None = None,
+    frames: int = 120,
+    lag: int = 2,
+    seed: int = 0,
+    invalid_every: int = 0,
+) -> str:
+    """A dataset whose targets are a fixed smooth function of the features at frames t
+    and t - ``lag`` (clamped at the trial start), so a window of at least ``lag + 1``
+    frames is needed to predict them. Targets stay within ±1 rad. Every
+    ``invalid_every``-th frame is marked invalid (0: none)."""
+    rng = np.random.default_rng(seed)
+    trials_per_split = trials_per_split or {"train": 8, "val": 2, "test": 2}
+    channels = len(spec.channels)
+    mix = {
+        kind: (
+            rng.normal(0, 1 / np.sqrt(channels), (channels, len(spec.outputs(kind)))),
+            rng.normal(0, 1 / np.sqrt(channels), (channels, len(spec.outputs(kind)))),
+        )
+        for kind in ("displacement", "joints")
+    }
+    # Channels differ in scale and offset, as raw readings do (µT beside rad/s).
+    scale = rng.uniform(0.1, 50.0, channels)
+    offset = rng.uniform(-20.0, 20.0, channels)
+    trials = []
+    for split, count in trials_per_split.items():
+        for number in range(count):
+            walk = np.cumsum(rng.normal(0, 0.3, (frames, channels)), axis=0)
+            walk = np.tanh(walk / 3.0)
+            lagged = walk[np.maximum(np.arange(frames) - lag, 0)]
+            targets = {
+                kind: np.tanh(walk @ now + lagged @ before)
+                for kind, (now, before) in mix.items()
+            }
+            valid = np.ones(frames, np.uint8)
+            if invalid_every:
+                valid[invalid_every - 1 :: invalid_every] = 0
+            trials.append(
+                {
+                    "trial_id": f"{split}_{number:02d}",
+                    "subject": f"s{number % 3:02d}",
+                    "motion": "synthetic",
+                    "preset": "loose",
+                    "seed": seed,
+                    "split": split,
+                    "features": walk * scale + offset,
+                    "displacement": targets["displacement"],
+                    "joints": targets["joints"],
+                    "valid": valid,
+                }
+            )
+    return write_dataset(root, spec, trials)
