@@ -3,7 +3,7 @@
 
 use nalgebra::UnitQuaternion;
 
-use crate::quat::{QuaternionMean, mean_of_two};
+use crate::quat::{QuaternionMean, is_finite, mean_of_two};
 use crate::shape::{LengthMismatch, Per, check_per};
 use crate::skeleton::Skeleton;
 
@@ -37,8 +37,9 @@ pub enum ChainError {
 /// allocate nothing.
 ///
 /// Per-IMU slices are in the skeleton's flat IMU order ([`Skeleton::imu_slots`]); per-joint
-/// slices in joint order (joint `k` is segment `k + 1`). A missing sensor reading is `None`;
-/// anything computed from it is `None` too.
+/// slices in joint order (joint `k` is segment `k + 1`). A missing sensor reading is `None`
+/// (a reading or displacement with a non-finite component counts as missing); anything
+/// computed from it is `None` too.
 ///
 /// **Several IMUs on one segment.** Each IMU `k` gives its own estimate of the segment,
 /// `q_earth_sensor_k · q_segment_sensor_k⁻¹`; the segment orientation is their weighted
@@ -192,10 +193,11 @@ impl RotationChain {
                 self.q_earth_segment[parent].map(|q| q * q_parent_child[segment - 1]);
         }
         for imu in self.skeleton.imu_slots() {
+            let reading = q_earth_sensor[imu.imu].filter(is_finite);
             q_segment_sensor_labels[imu.imu] = if imu.segment == root {
-                q_earth_sensor[imu.imu].map(|_| q_segment_sensor_calibrated[imu.imu])
+                reading.map(|_| q_segment_sensor_calibrated[imu.imu])
             } else {
-                match (self.q_earth_segment[imu.segment], q_earth_sensor[imu.imu]) {
+                match (self.q_earth_segment[imu.segment], reading) {
                     (Some(segment), Some(sensor)) => Some(segment.inverse() * sensor),
                     _ => None,
                 }
@@ -215,7 +217,8 @@ impl RotationChain {
         let mut estimates = self.skeleton.imu_range(segment).filter_map(|imu| {
             let weight = self.imu_weights[imu];
             let q_earth_sensor = q_earth_sensor[imu].filter(|_| weight > 0.0)?;
-            Some((q_earth_sensor * q_segment_sensor[imu].inverse(), weight))
+            let estimate = q_earth_sensor * q_segment_sensor[imu].inverse();
+            is_finite(&estimate).then_some((estimate, weight))
         });
         let (q1, w1) = estimates.next()?;
         let Some((q2, w2)) = estimates.next() else {

@@ -53,6 +53,11 @@ pub fn from_wxyz(wxyz: [f64; 4]) -> Result<UnitQuaternion<f64>, QuaternionError>
     Ok(UnitQuaternion::new_normalize(q))
 }
 
+/// True when every component is finite (a reading that is not is treated as missing).
+pub(crate) fn is_finite(q: &UnitQuaternion<f64>) -> bool {
+    q.coords.iter().all(|c| c.is_finite())
+}
+
 /// The geodesic angle between two rotations, `2·acos|⟨a, b⟩|`, in radians in `[0, π]`
 /// (sign-blind: `q` and `−q` are the same rotation).
 pub fn geodesic_angle(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
@@ -102,10 +107,14 @@ impl QuaternionMean {
         }
     }
 
-    /// Adds one rotation with a weight (finite, ≥ 0; a zero weight adds nothing).
+    /// Adds one rotation with a weight (finite, ≥ 0; a zero weight adds nothing). A rotation
+    /// with a non-finite component is refused.
     pub fn add(&mut self, q: &UnitQuaternion<f64>, weight: f64) -> Result<(), QuaternionError> {
         if !(weight.is_finite() && weight >= 0.0) {
             return Err(QuaternionError::BadWeight { weight });
+        }
+        if !is_finite(q) {
+            return Err(QuaternionError::NotFinite { wxyz: to_wxyz(q) });
         }
         let v: Vector4<f64> = q.coords;
         self.scatter += (v * v.transpose()) * weight;
@@ -123,7 +132,8 @@ impl QuaternionMean {
         if self.total_weight <= 0.0 {
             return None;
         }
-        let eigen = SymmetricEigen::new(self.scatter);
+        // Bounded: a 4×4 symmetric matrix converges in a handful of sweeps.
+        let eigen = SymmetricEigen::try_new(self.scatter, f64::EPSILON, 1000)?;
         let largest = eigen.eigenvalues.imax();
         let v = eigen.eigenvectors.column(largest);
         // coords are stored [x, y, z, w]; Quaternion::new takes (w, x, y, z).
@@ -297,5 +307,10 @@ mod tests {
         assert_eq!(mean.mean(), None);
         assert!(mean.add(&UnitQuaternion::identity(), -1.0).is_err());
         assert!(mean.add(&UnitQuaternion::identity(), f64::NAN).is_err());
+        let nan = UnitQuaternion::new_unchecked(Quaternion::new(f64::NAN, 0.0, 0.0, 0.0));
+        assert!(matches!(
+            mean.add(&nan, 1.0),
+            Err(QuaternionError::NotFinite { .. })
+        ));
     }
 }

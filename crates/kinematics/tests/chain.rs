@@ -83,6 +83,30 @@ fn a_missing_reading_invalidates_exactly_the_joints_of_its_segment() {
 }
 
 #[test]
+fn a_non_finite_reading_counts_as_missing() {
+    let body = body(Skeleton::default_13_2imu());
+    let mut sensors = body.sensors();
+    let nan = Rotation::new_unchecked(nalgebra::Quaternion::new(f64::NAN, 0.0, 0.0, 0.0));
+    let chest = index(&body.skeleton, "chest");
+    let imu = body.skeleton.imu_index(chest, 0).unwrap();
+    sensors[imu] = Some(nan);
+    let mut chain = RotationChain::new(body.skeleton.clone());
+    let mut joints = vec![None; body.skeleton.joint_count()];
+    chain
+        .joint_rotations(&sensors, &body.displacements, &mut joints)
+        .unwrap();
+    for (got, want) in joints.iter().zip(&body.joints) {
+        assert!(got.unwrap().angle_to(want) < 1e-12);
+    }
+    let mut labels = vec![None; body.skeleton.imu_count()];
+    chain
+        .displacement_labels(&body.joints, &sensors, &body.displacements, &mut labels)
+        .unwrap();
+    assert_eq!(labels[imu], None);
+    assert!(labels.iter().filter(|label| label.is_some()).count() == labels.len() - 1);
+}
+
+#[test]
 fn with_two_imus_one_missing_reading_still_gives_the_segment() {
     let body = body(Skeleton::default_13_2imu());
     let (_, joints) = body.eq2_missing("left_forearm", 1);
