@@ -276,3 +276,45 @@ fn invalid_settings_are_typed_errors() {
     assert!(robust.validate().is_err());
     assert!(Settings::default().validate().is_ok());
 }
+
+/// Any component: ordinary values, zero, huge, NaN or infinite.
+fn component() -> impl proptest::strategy::Strategy<Value = f64> {
+    use proptest::prelude::*;
+    prop_oneof![
+        6 => -50.0..50.0f64,
+        1 => Just(0.0),
+        1 => Just(1e30),
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+    ]
+}
+
+proptest::proptest! {
+    /// Whatever arrives, the orientation stays a finite unit quaternion in both modes, a
+    /// non-finite gyroscope is always refused, and everything else is accepted.
+    #[test]
+    fn never_a_nan(
+        readings in proptest::collection::vec(
+            ((component(), component(), component()), (component(), component(), component()),
+             (component(), component(), component()), 1e-4..0.1f64),
+            1..60,
+        )
+    ) {
+        for settings in [Settings::madgwick(DEFAULT_MADGWICK_BETA), Settings::robust()] {
+            let mut filter = Filter::<f32>::new(settings).unwrap();
+            let mut t = 0.0;
+            for ((gx, gy, gz), (ax, ay, az), (mx, my, mz), dt) in &readings {
+                t += dt;
+                let v = |x: f64, y: f64, z: f64| Vector3::new(x as f32, y as f32, z as f32);
+                let sample = Sample::marg(v(*gx, *gy, *gz), v(*ax, *ay, *az), v(*mx, *my, *mz));
+                let gyro_finite = sample.gyro_rad_per_s.iter().all(|g| g.is_finite());
+                let result = filter.update(t, &sample);
+                proptest::prop_assert_eq!(result.is_ok(), gyro_finite, "{:?}", result);
+                if let Some(q) = filter.orientation(EarthFrame::Enu) {
+                    proptest::prop_assert!(q.coords.iter().all(|c| c.is_finite()), "{:?}", q);
+                    proptest::prop_assert!((q.coords.norm() - 1.0).abs() < 1e-4, "{:?}", q);
+                }
+            }
+        }
+    }
+}
