@@ -80,11 +80,15 @@ def make_learnable_dataset(
     rng = np.random.default_rng(seed)
     trials_per_split = trials_per_split or {"train": 8, "val": 2, "test": 2}
     channels = len(spec.channels)
+    def sparse_mix(outputs: int) -> np.ndarray:
+        # Each output reads a few channels, as a joint reads the sensors beside it.
+        weights = np.zeros((channels, outputs))
+        for k in range(outputs):
+            weights[rng.choice(channels, 3, replace=False), k] = rng.normal(0, 0.6, 3)
+        return weights
+
     mix = {
-        kind: (
-            rng.normal(0, 1 / np.sqrt(channels), (channels, len(spec.outputs(kind)))),
-            rng.normal(0, 1 / np.sqrt(channels), (channels, len(spec.outputs(kind)))),
-        )
+        kind: (sparse_mix(len(spec.outputs(kind))), sparse_mix(len(spec.outputs(kind))))
         for kind in ("displacement", "joints")
     }
     # Channels differ in scale and offset, as raw readings do (µT beside rad/s).
@@ -93,8 +97,11 @@ def make_learnable_dataset(
     trials = []
     for split, count in trials_per_split.items():
         for number in range(count):
-            walk = np.cumsum(rng.normal(0, 0.3, (frames, channels)), axis=0)
-            walk = np.tanh(walk / 3.0)
+            # AR(1) readings: smooth like sensor data, yet a trial visits many states.
+            walk = np.empty((frames, channels))
+            walk[0] = rng.normal(0, 1, channels)
+            for t in range(1, frames):
+                walk[t] = 0.5 * walk[t - 1] + np.sqrt(0.75) * rng.normal(0, 1, channels)
             lagged = walk[np.maximum(np.arange(frames) - lag, 0)]
             targets = {
                 kind: np.tanh(walk @ now + lagged @ before)

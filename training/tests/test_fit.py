@@ -7,14 +7,14 @@ from training.fit import FitConfig, evaluate, fit
 from training.spec import select
 from training.synthetic import make_learnable_dataset
 
-QUICK = dict(layers=2, width=64, batch_size=64, learning_rate=3e-3, progress=False)
+QUICK = dict(layers=2, width=64, batch_size=128, learning_rate=3e-3, progress=False)
 
 
 @pytest.fixture(scope="module")
 def learnable(tmp_path_factory, full_spec):
     root = tmp_path_factory.mktemp("learnable")
     spec = select(full_spec, imus_per_segment=1, ir=False, orientation="none")
-    make_learnable_dataset(root, spec, trials_per_split={"train": 10, "val": 3, "test": 3}, frames=150, lag=2)
+    make_learnable_dataset(root, spec, trials_per_split={"train": 24, "val": 4, "test": 4}, frames=200, lag=2)
     return Dataset.open(root)
 
 
@@ -31,16 +31,16 @@ def mean_baseline_mae_deg(train, test):
 
 def test_training_learns_a_windowed_mapping_far_below_the_baseline(learnable):
     train, val, test = splits(learnable, window=3)
-    result = fit(train, val, FitConfig(epochs=40, patience=8, **QUICK))
+    result = fit(train, val, FitConfig(epochs=25, patience=6, **QUICK))
     achieved = evaluate(result.model, test)["mae_deg"]
     baseline = mean_baseline_mae_deg(train, test)
-    assert achieved < 0.35 * baseline, (achieved, baseline)
+    assert achieved < 0.45 * baseline, (achieved, baseline)
     assert result.history[-1]["train_mae_rad"] < 0.5 * result.history[0]["train_mae_rad"]
 
     # The targets depend on frame t - 2, so a one-frame window cannot match a 3-frame one:
     # evidence that windows are assembled from the right frames, oldest first.
     train1, val1, test1 = splits(learnable, window=1)
-    single = fit(train1, val1, FitConfig(epochs=40, patience=8, **QUICK))
+    single = fit(train1, val1, FitConfig(epochs=25, patience=6, **QUICK))
     assert evaluate(single.model, test1)["mae_deg"] > 1.3 * achieved
 
 

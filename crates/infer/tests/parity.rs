@@ -58,6 +58,7 @@ fn parity(model_file: &str, kind: OutputKind, expected_name: &str) {
             worst = worst.max((g - w).abs());
         }
     }
+    println!("{model_file}: worst |tract - onnxruntime| = {worst:.2e}");
     assert!(
         worst <= TOLERANCE,
         "{model_file}: tract differs from onnxruntime by {worst}"
