@@ -1,0 +1,4 @@
+//! mocapd's service library (in progress).
+#![deny(missing_docs)]
+
+pub mod pipeline;

@@ -1,0 +1,4 @@
+//! The sans-IO pipeline core.
+
+pub mod clock;
+pub mod node;

@@ -1,0 +1,128 @@
+//! Motion sources: what the simulated body does over time.
+//!
+//! Every source answers one question — the segment orientations and the pelvis position at
+//! any time `t` — through [`MotionSource::sample`], so the sensor model can differentiate the
+//! motion wherever it needs to. Procedural sources are smooth functions of time (the sensor
+//! model differentiates them with a 1 ms step, effectively exact); BVH clips are recorded
+//! at 60 fps and are smoothed and differentiated over a whole frame (see [`bvh_source`]).
+//!
+//! Every trial begins with the paper's protocol: a held calibration T-pose, then a
+//! minimum-jerk transition into the movement.
+
+mod bvh_source;
+mod patterns;
+mod posture;
+mod walking;
+
+pub use bvh_source::{BvhClipError, BvhMotion};
+pub use patterns::{Choreography, PatternMotion};
+pub use posture::{ARM_BASE, DOF_COUNT, Dof, LEG_BASE, Posture, Side, arm, leg, rx, ry, rz};
+pub use walking::WalkingMotion;
+
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Seconds of the held calibration T-pose at the start of every trial.
+pub const CALIBRATION_HOLD_S: f64 = 3.0;
+/// Seconds of the transition from the calibration pose into the movement.
+pub const CALIBRATION_EXIT_S: f64 = 1.2;
+
+/// The body at one instant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyPose {
+    /// `q_earth_segment` per segment (ENU), in the skeleton's segment order.
+    pub q_earth_segment: Vec<UnitQuaternion<f64>>,
+    /// Position of the pelvis origin (the lower-back joint), ENU, m.
+    pub pelvis_position: Vector3<f64>,
+}
+
+impl BodyPose {
+    /// A T-pose at the origin for `segments` segments.
+    pub fn identity(segments: usize) -> Self {
+        Self {
+            q_earth_segment: vec![UnitQuaternion::identity(); segments],
+            pelvis_position: Vector3::zeros(),
+        }
+    }
+}
+
+/// A movement the simulated subject performs.
+pub trait MotionSource: Send + Sync {
+    /// Length of the trial, s, including the calibration prologue.
+    fn duration(&self) -> f64;
+    /// The pose at time `t` s (clamped to the trial). `out` has one entry per segment.
+    fn sample(&self, t: f64, out: &mut BodyPose);
+    /// Step for differentiating this source, s: small for smooth procedural motion, about
+    /// one recorded frame for captured motion (a smoothed finite difference).
+    fn differentiation_step(&self) -> f64 {
+        1e-3
+    }
+}
+
+/// The motions of the paper's protocol, plus smooth random motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MotionKind {
+    /// Upper-arm lifts to several extremities.
+    UpperArmLifts,
+    /// Lower-arm (elbow) lifts.
+    LowerArmLifts,
+    /// Arm swings.
+    ArmSwings,
+    /// Boxing.
+    Boxing,
+    /// Walking with turns.
+    Walking,
+    /// Smooth random motion within joint limits.
+    Arbitrary,
+}
+
+impl MotionKind {
+    /// Every motion, in the order of the paper (arbitrary last).
+    pub const ALL: [MotionKind; 6] = [
+        MotionKind::UpperArmLifts,
+        MotionKind::LowerArmLifts,
+        MotionKind::ArmSwings,
+        MotionKind::Boxing,
+        MotionKind::Walking,
+        MotionKind::Arbitrary,
+    ];
+
+    /// The command-line name, e.g. `upper-arm-lifts`.
+    pub fn name(self) -> &'static str {
+        match self {
+            MotionKind::UpperArmLifts => "upper-arm-lifts",
+            MotionKind::LowerArmLifts => "lower-arm-lifts",
+            MotionKind::ArmSwings => "arm-swings",
+            MotionKind::Boxing => "boxing",
+            MotionKind::Walking => "walking",
+            MotionKind::Arbitrary => "arbitrary",
+        }
+    }
+
+    /// Parse a command-line name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == name)
+    }
+
+    /// Build the source for a subject, a trial length (s, after the calibration prologue)
+    /// and a seed.
+    pub fn build(
+        self,
+        subject: &crate::Subject,
+        seconds: f64,
+        segments: usize,
+        seed: u64,
+    ) -> Box<dyn MotionSource> {
+        match self {
+            MotionKind::Walking => Box::new(WalkingMotion::new(subject, seconds, segments, seed)),
+            other => Box::new(PatternMotion::new(other, subject, seconds, segments, seed)),
+        }
+    }
+}
+
+impl std::fmt::Display for MotionKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
