@@ -125,3 +125,27 @@ def make_learnable_dataset(
                 }
             )
     return write_dataset(root, spec, trials)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m training.synthetic --out DIR [--spec FILE]``: a learnable dataset to try
+    the training commands on before a simulated one exists."""
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(prog="python -m training.synthetic", description=main.__doc__)
+    parser.add_argument("--out", required=True, help="dataset folder to write")
+    parser.add_argument("--spec", default="models/feature_spec.json", help="feature spec JSON written by Rust")
+    parser.add_argument("--train", type=int, default=24, help="training trials")
+    parser.add_argument("--frames", type=int, default=200, help="frames per trial")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    spec = FeatureSpec.from_json(Path(args.spec).read_text())
+    trials = {"train": args.train, "val": max(1, args.train // 4), "test": max(1, args.train // 4)}
+    digest = make_learnable_dataset(args.out, spec, trials_per_split=trials, frames=args.frames, seed=args.seed)
+    print(f"wrote {args.out} (manifest hash {digest})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -13,7 +13,8 @@
 //! - [`DatasetWriter`]: the training-set format (`manifest.json` + one safetensors file per
 //!   trial) that `mocapd dataset` writes and `training/` reads.
 //! - [`segment_sensor_rotations`] and [`parent_child_rotations`]: network outputs as the
-//!   rotations the estimators need.
+//!   rotations the estimators need; [`nominal_mounts`] and
+//!   [`SkeletonLayout::from_skeleton`] take names and mounts from `mocap-kinematics`.
 //!
 //! ```
 //! use mocap_infer::{ContextWindow, FeatureParams, FeatureSpec, ImuReading, SkeletonLayout};
@@ -47,6 +48,7 @@ mod convert;
 mod dataset;
 mod error;
 mod model;
+mod skeleton;
 mod spec;
 mod window;
 
@@ -60,7 +62,6 @@ pub use dataset::{
 };
 pub use error::{ConvertError, FeatureError, ModelError, SpecError};
 pub use model::{ModelMetadata, OnnxModel, keys};
-pub use spec::{
-    FeatureParams, FeatureSpec, OrientationFeature, OutputKind, SPEC_VERSION, SkeletonLayout,
-};
+pub use skeleton::{SkeletonLayout, nominal_mounts};
+pub use spec::{FeatureParams, FeatureSpec, OrientationFeature, OutputKind, SPEC_VERSION};
 pub use window::ContextWindow;

@@ -5,6 +5,7 @@ use serde_json::json;
 
 use crate::canonical::{canonical_json, sha256_hex};
 use crate::error::SpecError;
+use crate::skeleton::SkeletonLayout;
 
 /// The spec format this build writes and reads.
 pub const SPEC_VERSION: u32 = 1;
@@ -15,121 +16,6 @@ const RAW_IMU_CHANNELS: usize = 10;
 const ORIENTATION_CHANNELS: usize = 4;
 /// Euler angles per rotation output, in the conventions' order `[z, y, x]`.
 const EULER_AXES: [&str; 3] = ["z", "y", "x"];
-
-/// Segment and joint names of a skeleton, in their stable order (docs/conventions.md).
-///
-/// The first segment is the root; joint `k` is the joint of segment `k + 1`.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct SkeletonLayout {
-    name: String,
-    segments: Vec<String>,
-    joints: Vec<String>,
-}
-
-impl SkeletonLayout {
-    /// The default 13-segment skeleton rooted at the head (docs/conventions.md).
-    pub fn default_13() -> Self {
-        let segments = [
-            "head",
-            "chest",
-            "pelvis",
-            "left_upper_arm",
-            "left_forearm",
-            "left_hand",
-            "right_upper_arm",
-            "right_forearm",
-            "right_hand",
-            "left_thigh",
-            "left_shank",
-            "right_thigh",
-            "right_shank",
-        ];
-        let joints = [
-            "neck",
-            "lower_back",
-            "left_shoulder",
-            "left_elbow",
-            "left_wrist",
-            "right_shoulder",
-            "right_elbow",
-            "right_wrist",
-            "left_hip",
-            "left_knee",
-            "right_hip",
-            "right_knee",
-        ];
-        Self::new("default_13", &segments, &joints).expect("the default skeleton is valid")
-    }
-
-    /// A skeleton from its name, segment names (root first) and joint names (one per
-    /// non-root segment, in segment order). Names are `[a-z0-9_]+` and unique.
-    pub fn new(name: &str, segments: &[&str], joints: &[&str]) -> Result<Self, SpecError> {
-        let owned = |names: &[&str]| names.iter().map(|n| n.to_string()).collect();
-        Self::from_owned(name.to_owned(), owned(segments), owned(joints))
-    }
-
-    fn from_owned(
-        name: String,
-        segments: Vec<String>,
-        joints: Vec<String>,
-    ) -> Result<Self, SpecError> {
-        check_name(&name)?;
-        if segments.is_empty() || joints.len() + 1 != segments.len() {
-            return Err(SpecError::JointCount {
-                skeleton: name,
-                segments: segments.len(),
-                joints: joints.len(),
-            });
-        }
-        let mut seen = std::collections::HashSet::new();
-        for part in segments.iter().chain(&joints) {
-            check_name(part)?;
-            if !seen.insert(part.as_str()) {
-                return Err(SpecError::Name {
-                    name: part.clone(),
-                    reason: "appears twice among the segments and joints",
-                });
-            }
-        }
-        Ok(Self {
-            name,
-            segments,
-            joints,
-        })
-    }
-
-    /// The skeleton's name, e.g. `default_13`.
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-
-    /// Segment names, root first.
-    pub fn segments(&self) -> &[String] {
-        &self.segments
-    }
-
-    /// Joint names; joint `k` belongs to segment `k + 1`.
-    pub fn joints(&self) -> &[String] {
-        &self.joints
-    }
-}
-
-fn check_name(name: &str) -> Result<(), SpecError> {
-    let reason = if name.is_empty() {
-        "it is empty"
-    } else if !name
-        .bytes()
-        .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_')
-    {
-        "only a-z, 0-9 and _ are allowed"
-    } else {
-        return Ok(());
-    };
-    Err(SpecError::Name {
-        name: name.to_owned(),
-        reason,
-    })
-}
 
 /// Which orientation feature each IMU contributes besides its raw readings.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
