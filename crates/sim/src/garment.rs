@@ -231,42 +231,41 @@ pub struct PieceState {
 impl PieceState {
     /// Draw the piece's shared processes for a trial of `duration` s.
     pub fn new(rng: &mut ChaCha8Rng, params: &GarmentParams, scale: f64, duration: f64) -> Self {
-        let normal = Normal::new(0.0, 1.0).expect("unit normal");
-        let drift = [
-            RandomSignal::new(
-                rng,
-                scale * params.drift_twist_rad,
-                params.drift_tau_s,
-                0.05,
-                duration + 1.0,
-            ),
-            RandomSignal::new(
-                rng,
-                scale * params.drift_tilt_rad,
-                params.drift_tau_s,
-                0.05,
-                duration + 1.0,
-            ),
-            RandomSignal::new(
-                rng,
-                scale * params.drift_tilt_rad,
-                params.drift_tau_s,
-                0.05,
-                duration + 1.0,
-            ),
-        ];
-        let settle = Vector3::new(
-            scale * params.settle_twist_rad * normal.sample(rng),
-            scale * params.settle_tilt_rad * normal.sample(rng),
-            scale * params.settle_tilt_rad * normal.sample(rng),
-        );
-        let settle_slide = scale * params.settle_slide_m * normal.sample(rng);
+        let drift = drift_signals(rng, params, scale, duration);
+        let (settle, settle_slide) = settle_draw(rng, params, scale);
         Self {
             drift,
             settle,
             settle_slide,
         }
     }
+}
+
+/// Drift processes (twist, tilt, tilt) with standard deviations scaled by `scale` (effect c).
+fn drift_signals(
+    rng: &mut ChaCha8Rng,
+    params: &GarmentParams,
+    scale: f64,
+    duration: f64,
+) -> [RandomSignal; 3] {
+    let sigma = [
+        params.drift_twist_rad,
+        params.drift_tilt_rad,
+        params.drift_tilt_rad,
+    ];
+    sigma.map(|s| RandomSignal::new(rng, scale * s, params.drift_tau_s, 0.05, duration + 1.0))
+}
+
+/// How the garment settles after the T-pose (effect e): a rotation vector (twist, tilt,
+/// tilt) and a slide along the bone, scaled by `scale`.
+fn settle_draw(rng: &mut ChaCha8Rng, params: &GarmentParams, scale: f64) -> (Vector3<f64>, f64) {
+    let normal = Normal::new(0.0, 1.0).expect("unit normal");
+    let rotation = Vector3::new(
+        scale * params.settle_twist_rad * normal.sample(rng),
+        scale * params.settle_tilt_rad * normal.sample(rng),
+        scale * params.settle_tilt_rad * normal.sample(rng),
+    );
+    (rotation, scale * params.settle_slide_m * normal.sample(rng))
 }
 
 /// The garment state of one sensor: its random draws and the lag springs.
@@ -323,35 +322,8 @@ impl SensorGarment {
             rng.random_range(0.7..1.3),
             rng.random_range(0.7..1.3),
         ];
-        let own_drift = [
-            RandomSignal::new(
-                rng,
-                own * scale * params.drift_twist_rad,
-                params.drift_tau_s,
-                0.05,
-                duration + 1.0,
-            ),
-            RandomSignal::new(
-                rng,
-                own * scale * params.drift_tilt_rad,
-                params.drift_tau_s,
-                0.05,
-                duration + 1.0,
-            ),
-            RandomSignal::new(
-                rng,
-                own * scale * params.drift_tilt_rad,
-                params.drift_tau_s,
-                0.05,
-                duration + 1.0,
-            ),
-        ];
-        let own_settle = Vector3::new(
-            own * scale * params.settle_twist_rad * normal.sample(rng),
-            own * scale * params.settle_tilt_rad * normal.sample(rng),
-            own * scale * params.settle_tilt_rad * normal.sample(rng),
-        );
-        let own_settle_slide = own * scale * params.settle_slide_m * normal.sample(rng);
+        let own_drift = drift_signals(rng, &params, own * scale, duration);
+        let (own_settle, own_settle_slide) = settle_draw(rng, &params, own * scale);
         let mut params = params;
         params.pose_slip_scale *= scale;
         params.lag_limit_twist_rad *= scale.max(0.05);
@@ -615,7 +587,10 @@ mod tests {
 
     #[test]
     fn raising_the_arm_slides_the_sleeve_and_tight_straps_barely_move() {
-        let hanging = PoseFeatures { elbow: [0.05; 2], ..Default::default() };
+        let hanging = PoseFeatures {
+            elbow: [0.05; 2],
+            ..Default::default()
+        };
         let mut raised = hanging;
         raised.arm_raise = [1.0, 0.0];
         raised.arm_horizontal = [0.0, 0.0];
