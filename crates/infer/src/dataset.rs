@@ -160,6 +160,33 @@ impl TrialRecorder {
 }
 
 /// Writes a dataset folder for one [`FeatureSpec`].
+///
+/// ```
+/// use mocap_infer::{DatasetWriter, FeatureSpec, ImuReading, OutputKind, Split, TrialInfo};
+///
+/// let spec = FeatureSpec::paper_default();
+/// let dir = std::env::temp_dir().join(format!("mocap-doc-dataset-{}", std::process::id()));
+/// let mut writer = DatasetWriter::create(&dir, spec.clone())?;
+/// let info = TrialInfo {
+///     trial_id: "s01_walking_0".into(),
+///     subject: "s01".into(),
+///     motion: "walking".into(),
+///     preset: "loose".into(),
+///     seed: 1,
+///     split: Split::Train,
+/// };
+/// let mut trial = writer.start_trial(info)?;
+/// let mut features = vec![0.0; spec.channels_per_frame()];
+/// spec.write_frame(&vec![ImuReading::default(); 13], &[None; 13], &mut features)?;
+/// let displacement = vec![0.0; spec.outputs(OutputKind::Displacement).len()];
+/// let joints = vec![0.0; spec.outputs(OutputKind::Joints).len()];
+/// trial.push(&features, &displacement, &joints, true)?;
+/// writer.finish_trial(trial)?;
+/// let manifest_hash = writer.finish()?;
+/// assert!(dir.join("manifest.json").exists() && manifest_hash.len() == 64);
+/// # std::fs::remove_dir_all(&dir)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug)]
 pub struct DatasetWriter {
     dir: PathBuf,
