@@ -93,7 +93,8 @@ def fit(train: WindowedSplit, val: WindowedSplit, config: FitConfig, on_epoch=No
             model.train()
             order = rng.permutation(len(train))
             batches = range(0, len(order), config.batch_size)
-            bar = tqdm(batches, desc=f"epoch {epoch}", leave=False, disable=not config.progress)
+            # disable=None: a bar on a terminal, none in a log file (the epoch lines remain).
+            bar = tqdm(batches, desc=f"epoch {epoch}", leave=False, disable=None if config.progress else True)
             total, seen = 0.0, 0
             for start in bar:
                 rows = order[start : start + config.batch_size]
