@@ -168,13 +168,16 @@ impl ModelMetadata {
 ///
 /// Construction reads the model's `metadata_props`, checks them against the running
 /// [`FeatureSpec`] and output kind, fixes the input to `[1, window × channels]`, and lets
-/// tract optimise the graph for that shape. [`OnnxModel::run`] reuses one tract state and
-/// one output buffer across frames.
+/// tract optimise the graph for that shape. [`OnnxModel::run`] reuses one tract state, one
+/// input tensor and one output buffer across frames.
 #[derive(Debug)]
 pub struct OnnxModel {
     metadata: ModelMetadata,
     input_len: usize,
     state: TypedSimpleState,
+    /// Shared with tract during a run (so no op may write into it) and exclusive again
+    /// after, when tract resets its turn: then it is refilled in place.
+    input: Arc<Tensor>,
     output: Vec<f32>,
 }
 
@@ -228,6 +231,7 @@ impl OnnxModel {
             metadata,
             input_len,
             state,
+            input: Arc::new(input_tensor(input_len)?),
             output: vec![0.0; output_len],
         })
     }
@@ -251,11 +255,24 @@ impl OnnxModel {
     /// [`crate::ContextWindow::input`]) and returns the outputs in the spec's order.
     pub fn run(&mut self, input: &[f32]) -> Result<&[f32], ModelError> {
         check_len("model input", input.len(), self.input_len)?;
-        let tensor = Tensor::from_shape(&[1, self.input_len], input)
-            .map_err(|e| tract_error("wrap the input for", e))?;
+        if Arc::strong_count(&self.input) != 1 {
+            // tract kept a reference (not the case in 0.23): start a fresh buffer.
+            self.input = Arc::new(input_tensor(self.input_len)?);
+        }
+        let tensor = Arc::get_mut(&mut self.input).ok_or_else(|| ModelError::Tract {
+            stage: "reuse the input of",
+            message: "the input tensor is still shared".into(),
+        })?;
+        tensor
+            .try_as_plain_ram_mut()
+            .and_then(|mut view| {
+                view.as_slice_mut::<f32>()?.copy_from_slice(input);
+                Ok(())
+            })
+            .map_err(|e| tract_error("fill the input of", e))?;
         let outputs = self
             .state
-            .run(tvec!(tensor.into_tvalue()))
+            .run(tvec!(TValue::from_const(self.input.clone())))
             .map_err(|e| tract_error("run", e))?;
         let view = outputs[0]
             .try_as_plain_ram()
@@ -266,6 +283,10 @@ impl OnnxModel {
         self.output.copy_from_slice(values);
         Ok(&self.output)
     }
+}
+
+fn input_tensor(len: usize) -> Result<Tensor, ModelError> {
+    Tensor::zero::<f32>(&[1, len]).map_err(|e| tract_error("allocate the input of", e))
 }
 
 fn parse(bytes: &[u8]) -> Result<(InferenceModel, ModelMetadata), ModelError> {
@@ -292,5 +313,25 @@ fn tract_error(stage: &'static str, error: TractError) -> ModelError {
     ModelError::Tract {
         stage,
         message: format!("{error:#}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_input_tensor_is_refilled_in_place_frame_after_frame() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/tiny_e2e.onnx");
+        let spec = FeatureSpec::paper_default();
+        let mut model = OnnxModel::load(path, &spec, OutputKind::Joints).unwrap();
+        let buffer = Arc::as_ptr(&model.input);
+        let first = model.run(&vec![0.5; spec.input_len()]).unwrap().to_vec();
+        let second = model.run(&vec![-0.5; spec.input_len()]).unwrap().to_vec();
+        assert_eq!(Arc::as_ptr(&model.input), buffer);
+        assert_eq!(Arc::strong_count(&model.input), 1);
+        // The second frame's values were used, not the first's.
+        assert_ne!(first, second);
+        assert_eq!(model.run(&vec![0.5; spec.input_len()]).unwrap(), first);
     }
 }
