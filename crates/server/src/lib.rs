@@ -1,4 +1,6 @@
 //! mocapd's service library (in progress).
 #![deny(missing_docs)]
 
+pub mod estimator;
+pub mod output;
 pub mod pipeline;

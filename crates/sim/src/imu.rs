@@ -88,7 +88,7 @@ impl Temperature {
             skin_c: rng.random_range(29.0..33.0),
             tau_s: rng.random_range(300.0..900.0),
             warm_start: rng.random_range(0.0..0.7),
-            fluctuation: RandomSignal::new(rng, 0.3, 30.0, 1.0, duration + 2.0),
+            fluctuation: RandomSignal::new(rng, 0.3, 30.0, duration + 2.0),
         }
     }
 

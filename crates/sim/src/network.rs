@@ -99,6 +99,9 @@ pub enum Fault {
     },
 }
 
+/// True time of the earliest possible first sample of a node, s.
+pub const FIRST_SAMPLE_S: f64 = 0.05;
+
 /// A node's sample clock: ticks at a fixed device period, with a boot offset and a drift
 /// against true (hub) time.
 #[derive(Debug, Clone)]
@@ -123,7 +126,9 @@ impl NodeClock {
             boot_us: rng.random_range(5_000_000..3_600_000_000),
             period_us,
             drift_ppm: rng.random_range(-40.0..40.0),
-            phase_s: rng.random_range(0.0..f64::from(period_us) * 1e-6),
+            // Sampling starts a little after the motion does, so the first readings'
+            // finite differences never reach before the motion's start.
+            phase_s: FIRST_SAMPLE_S + rng.random_range(0.0..f64::from(period_us) * 1e-6),
             jump_us: 0,
         }
     }

@@ -101,30 +101,30 @@ impl Sampled {
     }
 }
 
-/// A zero-mean random process with standard deviation `sigma` and correlation time
-/// `tau` seconds (an Ornstein–Uhlenbeck process, exactly discretised), sampled every `step`
-/// seconds over `duration` and read back as a C² spline ([`Sampled`]). The slow garment drift of
-/// Loose Inertial Poser (CVPR 2024) and GlobalPose's random walks are of this kind.
+/// A smooth zero-mean random process with standard deviation `sigma` and correlation time
+/// `tau` seconds: an Ornstein–Uhlenbeck process sampled every τ/4 and read back as a C²
+/// spline ([`Sampled`]), so its rates stay of order σ/τ — slow garment drift (the slowly
+/// varying offset of Loose Inertial Poser, CVPR 2024) and postural sway are smooth, not
+/// jittery, and do not shake the simulated gyroscope and accelerometer.
 #[derive(Debug, Clone)]
 pub struct RandomSignal(Sampled);
 
 impl RandomSignal {
-    /// Draw a new signal.
-    pub fn new<R: Rng + ?Sized>(
-        rng: &mut R,
-        sigma: f64,
-        tau: f64,
-        step: f64,
-        duration: f64,
-    ) -> Self {
-        let n = (duration / step).ceil() as usize + 4;
-        let decay = (-step / tau.max(1e-6)).exp();
-        let innovation = sigma * (1.0 - decay * decay).sqrt();
+    /// Draw a new signal covering `duration` seconds.
+    pub fn new<R: Rng + ?Sized>(rng: &mut R, sigma: f64, tau: f64, duration: f64) -> Self {
+        let tau = tau.max(1e-6);
+        let step = tau / 4.0;
+        let n = (duration.max(0.0) / step).ceil() as usize + 4;
+        let decay = (-step / tau).exp();
+        let innovation = (1.0 - decay * decay).sqrt();
+        // The spline averages neighbouring samples, (p₋₁ + 4p₀ + p₁)/6 at a knot; scale
+        // the samples so the result keeps the standard deviation `sigma`.
+        let spline_sd = ((18.0 + 16.0 * decay + 2.0 * decay * decay) / 36.0).sqrt();
+        let scale = sigma / spline_sd;
         let mut samples = Vec::with_capacity(n);
-        let first: f64 = StandardNormal.sample(rng);
-        let mut x = sigma * first;
+        let mut x: f64 = StandardNormal.sample(rng);
         for _ in 0..n {
-            samples.push(x);
+            samples.push(scale * x);
             let noise: f64 = StandardNormal.sample(rng);
             x = decay * x + innovation * noise;
         }
@@ -172,7 +172,7 @@ mod tests {
     #[test]
     fn random_signal_has_its_standard_deviation() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let signal = RandomSignal::new(&mut rng, 2.0, 0.5, 0.05, 4000.0);
+        let signal = RandomSignal::new(&mut rng, 2.0, 0.5, 4000.0);
         let values: Vec<f64> = (0..80_000).map(|i| signal.at(i as f64 * 0.05)).collect();
         let mean = values.iter().sum::<f64>() / values.len() as f64;
         let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / values.len() as f64;
@@ -186,6 +186,10 @@ mod tests {
             .sum::<f64>()
             / (values.len() - lag) as f64;
         let rho = cov / var;
-        assert!((rho - (-1.0f64).exp()).abs() < 0.05, "rho {rho}");
+        assert!((rho - (-1.0f64).exp()).abs() < 0.08, "rho {rho}");
+        // Smooth: the rate stays of order sigma / tau.
+        let rates: Vec<f64> = values.windows(2).map(|w| (w[1] - w[0]) / 0.05).collect();
+        let rate_sd = (rates.iter().map(|r| r * r).sum::<f64>() / rates.len() as f64).sqrt();
+        assert!(rate_sd < 3.0 * 2.0 / 0.5, "rate sd {rate_sd}");
     }
 }

@@ -403,6 +403,12 @@ impl Simulation {
         self.spec.epoch_ns as f64 + t * 1e9
     }
 
+    /// Hub time of truth frame `frame`: `epoch + ⌊frame·10⁹/30⌋` ns, in integers, so that
+    /// with a whole-second epoch it is exactly the pipeline's frame time.
+    fn truth_time_ns(&self, frame: u64) -> u64 {
+        self.spec.epoch_ns + (u128::from(frame) * 1_000_000_000 / TRUTH_RATE_HZ as u128) as u64
+    }
+
     fn truth_time(&self, frame: u64) -> f64 {
         frame as f64 / TRUTH_RATE_HZ
     }
@@ -433,8 +439,7 @@ impl Simulation {
             );
         if truth_t <= tick_t {
             // Truth is computed when emitted, from the garment states of the latest ticks.
-            let time_ns =
-                self.spec.epoch_ns + (self.next_truth as f64 * 1e9 / TRUTH_RATE_HZ).round() as u64;
+            let time_ns = self.truth_time_ns(self.next_truth);
             self.push_pending(time_ns, PendingEvent::Truth(self.next_truth));
             self.next_truth += 1;
         } else {
@@ -632,7 +637,7 @@ impl Simulation {
             .collect();
         TruthFrame {
             frame,
-            time_ns: self.spec.epoch_ns + (frame as f64 * 1e9 / TRUTH_RATE_HZ).round() as u64,
+            time_ns: self.truth_time_ns(frame),
             q_earth_segment: pose.q_earth_segment,
             segment_origins: placed.iter().map(|p| p.origin).collect(),
             q_parent_child,

@@ -30,7 +30,7 @@ impl Default for ReorderSettings {
 }
 
 /// Counters of one node's datagram stream.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct NodeCounters {
     /// Datagrams accepted (released in order).
     pub accepted: u64,

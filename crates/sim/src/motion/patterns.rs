@@ -87,7 +87,7 @@ impl Sway {
                 } else {
                     sigma_rad
                 };
-                RandomSignal::new(rng, sigma, 0.8, 0.1, duration + 2.0)
+                RandomSignal::new(rng, sigma, 1.5, duration + 2.0)
             })
             .collect();
         Self { signals }

@@ -93,7 +93,7 @@ impl WalkingMotion {
                 } else {
                     0.4 * DEG
                 };
-                RandomSignal::new(&mut sway_rng, sigma, 0.8, 0.1, duration + 2.0)
+                RandomSignal::new(&mut sway_rng, sigma, 1.5, duration + 2.0)
             })
             .collect();
         Self {

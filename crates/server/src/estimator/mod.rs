@@ -1,0 +1,83 @@
+//! Joint-angle estimators: what turns one frame of sensor states into the 12 joint
+//! rotations. The baseline is the paper's kinematic chain (Eq. 2) with the displacements
+//! measured at calibration; the learned estimators (hybrid, end-to-end) plug in behind the
+//! same trait.
+
+use mocap_kinematics::{Calibration, RotationChain, Skeleton};
+use nalgebra::UnitQuaternion;
+
+use crate::pipeline::SensorSnapshot;
+
+/// One frame as an estimator sees it.
+pub struct EstimatorInput<'a> {
+    /// Frame number.
+    pub frame: u64,
+    /// The calibration in force.
+    pub calibration: &'a Calibration,
+    /// Every IMU's state at the frame time (flat IMU order), `None` where missing.
+    pub sensors: &'a [Option<SensorSnapshot>],
+}
+
+/// An estimator's answer for one joint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointEstimate {
+    /// `q_parent_child`, or `None` when the joint could not be estimated.
+    pub q_parent_child: Option<UnitQuaternion<f64>>,
+    /// True when the estimate came from a fallback (e.g. a learned estimator falling back to
+    /// the baseline because a sensor it needs is missing).
+    pub fallback: bool,
+}
+
+/// A joint-angle estimator.
+pub trait Estimator: Send {
+    /// Its name in outputs (`baseline`, `hybrid`, `e2e`).
+    fn name(&self) -> &'static str;
+    /// Estimate every joint of one frame into `out` (one entry per joint).
+    fn estimate(&mut self, input: &EstimatorInput<'_>, out: &mut [JointEstimate]);
+    /// Forget temporal state (a new calibration or a gap in the data).
+    fn reset(&mut self) {}
+}
+
+/// The paper's baseline: Eq. 2 with the calibration-time displacements `R_S^B`, assumed
+/// constant (true only for rigid mounting).
+pub struct Baseline {
+    chain: RotationChain,
+    q_earth_sensor: Vec<Option<UnitQuaternion<f64>>>,
+    joints: Vec<Option<UnitQuaternion<f64>>>,
+}
+
+impl Baseline {
+    /// The baseline for `skeleton`.
+    pub fn new(skeleton: Skeleton) -> Self {
+        let imus = skeleton.imu_count();
+        let joints = skeleton.joint_count();
+        Self {
+            chain: RotationChain::new(skeleton),
+            q_earth_sensor: vec![None; imus],
+            joints: vec![None; joints],
+        }
+    }
+}
+
+impl Estimator for Baseline {
+    fn name(&self) -> &'static str {
+        "baseline"
+    }
+
+    fn estimate(&mut self, input: &EstimatorInput<'_>, out: &mut [JointEstimate]) {
+        for (q, s) in self.q_earth_sensor.iter_mut().zip(input.sensors) {
+            *q = s.map(|s| s.q_earth_sensor);
+        }
+        let ok = self.chain.joint_rotations(
+            &self.q_earth_sensor,
+            &input.calibration.q_segment_sensor,
+            &mut self.joints,
+        );
+        for (o, j) in out.iter_mut().zip(&self.joints) {
+            *o = JointEstimate {
+                q_parent_child: if ok.is_ok() { *j } else { None },
+                fallback: false,
+            };
+        }
+    }
+}

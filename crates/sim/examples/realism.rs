@@ -1,0 +1,130 @@
+//! Realism check of the garment model (issue 4): the paper's baseline — Eq. 2 with the
+//! displacements measured at calibration — fed the simulator's *true* sensor orientations,
+//! so that only the garment (slip, lag, drift, settling) causes error. Prints per-joint and
+//! overall Euler RMSE for each preset.
+//!
+//! ```text
+//! cargo run --release -p mocap-sim --example realism -- [--seconds 40] [--looseness loose] [--seed 1]
+//! ```
+
+use mocap_kinematics::{CalibrationSettings, ErrorAccumulator, RotationChain, Skeleton, calibrate};
+use mocap_sim::motion::CALIBRATION_HOLD_S;
+use mocap_sim::{Event, Looseness, MotionKind, Simulation, Subject, TRUTH_RATE_HZ, TrialSpec};
+
+fn main() {
+    let mut seconds = 40.0;
+    let mut presets: Vec<Looseness> = Looseness::ALL.to_vec();
+    let mut seed = 1u64;
+    let mut args = std::env::args().skip(1);
+    while let Some(flag) = args.next() {
+        let value = args.next().unwrap_or_default();
+        match flag.as_str() {
+            "--seconds" => {
+                seconds = value
+                    .parse()
+                    .unwrap_or_else(|_| fail(&format!("bad --seconds {value}")))
+            }
+            "--seed" => {
+                seed = value
+                    .parse()
+                    .unwrap_or_else(|_| fail(&format!("bad --seed {value}")))
+            }
+            "--looseness" => {
+                presets = vec![
+                    Looseness::from_name(&value)
+                        .unwrap_or_else(|| fail(&format!("bad --looseness {value}"))),
+                ]
+            }
+            other => fail(&format!("unknown flag {other}")),
+        }
+    }
+    let base = Skeleton::default_13();
+    for looseness in presets {
+        let mut total = ErrorAccumulator::for_skeleton(&base);
+        for subject in Subject::population(seed) {
+            for (m, kind) in MotionKind::ALL.into_iter().enumerate() {
+                let trial_seed = seed * 1000 + u64::from(subject.id) * 10 + m as u64;
+                let errors =
+                    run_trial(&base, subject.clone(), kind, seconds, trial_seed, looseness);
+                total.merge(&errors).expect("same joints");
+            }
+        }
+        let report = total.report();
+        println!(
+            "== {looseness}: overall Euler RMSE {:.2}°, MAE {:.2}°, geodesic {:.2}° ({} subjects × {} motions × {seconds} s)",
+            report.overall.euler_rmse_deg.unwrap_or(f64::NAN),
+            report.overall.euler_mae_deg.unwrap_or(f64::NAN),
+            report.overall.geodesic_mean_deg.unwrap_or(f64::NAN),
+            12,
+            MotionKind::ALL.len()
+        );
+        for joint in &report.joints {
+            println!(
+                "   {:<16} RMSE {:6.2}°  geodesic {:6.2}°",
+                joint.joint,
+                joint.errors.euler_rmse_deg.unwrap_or(f64::NAN),
+                joint.errors.geodesic_mean_deg.unwrap_or(f64::NAN)
+            );
+        }
+    }
+}
+
+fn run_trial(
+    base: &Skeleton,
+    subject: Subject,
+    kind: MotionKind,
+    seconds: f64,
+    seed: u64,
+    looseness: Looseness,
+) -> ErrorAccumulator {
+    let motion = kind.build(&subject, seconds, base.segment_count(), seed);
+    let sim = Simulation::new(
+        TrialSpec::new("realism", subject, seed, looseness),
+        base,
+        motion,
+    )
+    .expect("valid trial");
+    let skeleton = sim.skeleton().clone();
+    let truth: Vec<_> = sim
+        .filter_map(|e| match e {
+            Event::Truth(t) => Some(t),
+            _ => None,
+        })
+        .collect();
+    // Calibrate on the true sensor orientations of the held T-pose (1.0–2.5 s), as the
+    // service does on fused ones.
+    let window = truth.iter().filter(|t| {
+        let s = t.frame as f64 / TRUTH_RATE_HZ;
+        (1.0..CALIBRATION_HOLD_S - 0.5).contains(&s)
+    });
+    let frames: Vec<Vec<_>> = window
+        .map(|t| t.q_earth_sensor.iter().copied().map(Some).collect())
+        .collect();
+    // The true orientations need no motion check; an extreme garment drifts by more than
+    // the service's 5° within the window.
+    let settings = CalibrationSettings {
+        max_deviation_deg: 45.0,
+        ..CalibrationSettings::default()
+    };
+    let calibration = calibrate(&skeleton, settings, &frames).expect("the T-pose is held");
+    let mut chain = RotationChain::new(skeleton.clone());
+    let mut errors = ErrorAccumulator::for_skeleton(&skeleton);
+    let mut estimated = vec![None; skeleton.joint_count()];
+    for t in &truth {
+        if (t.frame as f64 / TRUTH_RATE_HZ) < CALIBRATION_HOLD_S {
+            continue;
+        }
+        let sensors: Vec<_> = t.q_earth_sensor.iter().copied().map(Some).collect();
+        chain
+            .joint_rotations(&sensors, &calibration.q_segment_sensor, &mut estimated)
+            .expect("sized");
+        let truth: Vec<_> = t.q_parent_child.iter().copied().map(Some).collect();
+        errors.add_frame(&estimated, &truth).expect("sized");
+    }
+    errors
+}
+
+fn fail(message: &str) -> ! {
+    eprintln!("realism: {message}");
+    std::process::exit(2)
+}
