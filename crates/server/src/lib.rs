@@ -4,3 +4,5 @@
 pub mod estimator;
 pub mod output;
 pub mod pipeline;
+pub mod recording;
+pub mod simulate;

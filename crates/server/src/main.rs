@@ -1,0 +1,127 @@
+//! `mocapd`: the command line of the mocapd service. A thin dispatcher: each subcommand's
+//! arguments (`clap::Args`) and implementation live together in the library; this file
+//! parses, dispatches, and turns every failure into one line on stderr and a non-zero exit.
+
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+/// Inertial motion capture for IMUs sewn into loose clothes.
+#[derive(Debug, Parser)]
+#[command(name = "mocapd", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Simulate a loose garment: to an MCAP file, live over UDP, or the benchmark set.
+    Simulate(mocap_server::simulate::SimulateArgs),
+}
+
+/// Exit code of a run stopped by SIGINT or SIGTERM (128 + SIGINT, the shell convention).
+const EXIT_INTERRUPTED: u8 = 130;
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(error) => return clap_exit(&error),
+    };
+    match dispatch(cli) {
+        Ok(code) => code,
+        Err(error) => {
+            // `{:#}` puts the cause chain on one line; a cause that spans lines (a TOML
+            // parser's caret diagram) is folded into it.
+            let text = format!("{error:#}");
+            let line: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .collect();
+            eprintln!("mocapd: error: {}", line.join(" "));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Simulate(args) => {
+            let stop = interrupt_flag().context("installing the Ctrl-C handler")?;
+            let outcome = mocap_server::simulate::run(&args, &stop)?;
+            println!("{}", outcome.summary);
+            Ok(if outcome.interrupted {
+                ExitCode::from(EXIT_INTERRUPTED)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
+    }
+}
+
+/// Help and version go to stdout with exit 0; a usage error becomes one line on stderr
+/// (clap's message without its usage block) with clap's exit code 2.
+fn clap_exit(error: &clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    match error.kind() {
+        ErrorKind::DisplayHelp
+        | ErrorKind::DisplayVersion
+        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = error.print();
+            ExitCode::from(u8::try_from(error.exit_code()).unwrap_or(2))
+        }
+        _ => {
+            let rendered = error.render().to_string();
+            let message = rendered
+                .split("\n\n")
+                .next()
+                .unwrap_or_default()
+                .lines()
+                .map(str::trim)
+                .collect::<Vec<_>>()
+                .join(" ");
+            let message = message.strip_prefix("error: ").unwrap_or(&message);
+            eprintln!("mocapd: error: {message} (see --help)");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// A flag set by the first SIGINT or SIGTERM, so long commands can stop cleanly; a second
+/// one exits at once. The handlers are installed before this returns.
+fn interrupt_flag() -> std::io::Result<Arc<AtomicBool>> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let (mut interrupt, mut terminate) = runtime.block_on(async {
+        Ok::<_, std::io::Error>((
+            signal(SignalKind::interrupt())?,
+            signal(SignalKind::terminate())?,
+        ))
+    })?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || {
+            runtime.block_on(async {
+                loop {
+                    tokio::select! {
+                        _ = interrupt.recv() => {}
+                        _ = terminate.recv() => {}
+                    }
+                    if flag.swap(true, Ordering::SeqCst) {
+                        eprintln!("mocapd: interrupted again, exiting now");
+                        std::process::exit(i32::from(EXIT_INTERRUPTED));
+                    }
+                    eprintln!("mocapd: interrupted, stopping cleanly (again to exit at once)");
+                }
+            });
+        })?;
+    Ok(stop)
+}
