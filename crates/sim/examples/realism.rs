@@ -1,7 +1,7 @@
 //! Realism check of the garment model (issue 4): the paper's baseline — Eq. 2 with the
 //! displacements measured at calibration — fed the simulator's *true* sensor orientations,
 //! so that only the garment (slip, lag, drift, settling) causes error. Prints per-joint and
-//! overall Euler RMSE for each preset.
+//! overall Euler RMSE for each preset, then per motion.
 //!
 //! ```text
 //! cargo run --release -p mocap-sim --example realism -- [--seconds 40] [--looseness loose] [--seed 1]
@@ -41,12 +41,14 @@ fn main() {
     let base = Skeleton::default_13();
     for looseness in presets {
         let mut total = ErrorAccumulator::for_skeleton(&base);
+        let mut by_motion = vec![ErrorAccumulator::for_skeleton(&base); MotionKind::ALL.len()];
         for subject in Subject::population(seed) {
             for (m, kind) in MotionKind::ALL.into_iter().enumerate() {
                 let trial_seed = seed * 1000 + u64::from(subject.id) * 10 + m as u64;
                 let errors =
                     run_trial(&base, subject.clone(), kind, seconds, trial_seed, looseness);
                 total.merge(&errors).expect("same joints");
+                by_motion[m].merge(&errors).expect("same joints");
             }
         }
         let report = total.report();
@@ -64,6 +66,44 @@ fn main() {
                 joint.joint,
                 joint.errors.euler_rmse_deg.unwrap_or(f64::NAN),
                 joint.errors.geodesic_mean_deg.unwrap_or(f64::NAN)
+            );
+        }
+        println!("   by motion: overall, upper limbs (shoulders and elbows), knees [z, y, x] RMSE");
+        for (kind, errors) in MotionKind::ALL.into_iter().zip(&by_motion) {
+            let report = errors.report();
+            let rmse = |names: &[&str]| {
+                // Pool mean squares over the named joints' three axes.
+                let squares: Vec<f64> = report
+                    .joints
+                    .iter()
+                    .filter(|j| names.contains(&j.joint.as_str()))
+                    .map(|j| j.errors.euler_rmse_deg.unwrap_or(f64::NAN).powi(2))
+                    .collect();
+                (squares.iter().sum::<f64>() / squares.len() as f64).sqrt()
+            };
+            let knees: Vec<[f64; 3]> = report
+                .joints
+                .iter()
+                .filter(|j| j.joint.ends_with("knee"))
+                .map(|j| j.errors.euler_axis_rmse_deg.unwrap_or([f64::NAN; 3]))
+                .collect();
+            let knee_axes = [0, 1, 2].map(|k| {
+                (knees.iter().map(|a| a[k] * a[k]).sum::<f64>() / knees.len() as f64).sqrt()
+            });
+            println!(
+                "   {:<16} {:6.2}°  upper limbs {:6.2}°  knees {:6.2}° [{:.1}, {:.1}, {:.1}]",
+                kind.name(),
+                report.overall.euler_rmse_deg.unwrap_or(f64::NAN),
+                rmse(&[
+                    "left_shoulder",
+                    "right_shoulder",
+                    "left_elbow",
+                    "right_elbow"
+                ]),
+                rmse(&["left_knee", "right_knee"]),
+                knee_axes[0],
+                knee_axes[1],
+                knee_axes[2]
             );
         }
     }
