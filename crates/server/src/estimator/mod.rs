@@ -3,6 +3,10 @@
 //! measured at calibration; the learned estimators (hybrid, end-to-end) plug in behind the
 //! same trait.
 
+pub mod learned;
+
+pub use learned::{EndToEnd, EstimatorKind, Hybrid, LearnedError};
+
 use mocap_kinematics::{Calibration, RotationChain, Skeleton};
 use nalgebra::UnitQuaternion;
 

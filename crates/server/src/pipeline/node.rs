@@ -15,7 +15,8 @@ pub struct ReorderSettings {
     pub window: usize,
     /// Longest a datagram is held waiting for an earlier one, ns.
     pub max_hold_ns: u64,
-    /// A sequence jump larger than this (either way) is a node restart, not loss.
+    /// A forward sequence jump larger than this is a node restart, not loss (a jump back
+    /// beyond the remembered history always is).
     pub restart_gap: i32,
 }
 
@@ -80,7 +81,9 @@ impl<T> Reorder<T> {
     pub fn push(&mut self, sequence: u32, receive_ns: u64, payload: T, out: &mut Vec<T>) {
         let next = *self.next.get_or_insert(sequence);
         let gap = sequence_gap(next, sequence);
-        if gap.abs() > self.settings.restart_gap {
+        // Far ahead, or further behind than any datagram could be late (older than the
+        // remembered history): the node restarted its counter.
+        if gap > self.settings.restart_gap || gap < -(RECENT as i32) {
             // A restarted node: flush what is held, start over from this datagram.
             self.counters.restarts += 1;
             self.release_all(out);
@@ -236,7 +239,9 @@ mod tests {
         for s in [3, 4, 5] {
             reorder.push(s, 0, s, &mut out);
         }
-        assert_eq!(out, vec![1, 3]);
+        // The third held datagram overflows the window: 2 is given up, and 3, 4 and 5 then
+        // follow in order.
+        assert_eq!(out, vec![1, 3, 4, 5]);
         assert_eq!(reorder.counters().lost, 1);
     }
 }
