@@ -38,6 +38,12 @@ use crate::signal::{RandomSignal, min_jerk};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
+/// Shortest garment latency a close-fitting piece is given, s.
+const MIN_LAG_S: f64 = 0.004;
+
+/// Rate of the drift clock while the body is still (see [`SensorGarment`]).
+const DRIFT_RATE_AT_REST: f64 = 0.25;
+
 /// How loosely the garment sits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -229,10 +235,15 @@ pub struct PieceState {
 }
 
 impl PieceState {
-    /// Draw the piece's shared processes for a trial of `duration` s.
-    pub fn new(rng: &mut ChaCha8Rng, params: &GarmentParams, scale: f64, duration: f64) -> Self {
-        let drift = drift_signals(rng, params, scale, duration);
-        let (settle, settle_slide) = settle_draw(rng, params, scale);
+    /// Draw piece `index`'s shared processes for a trial of `duration` s. Every process has
+    /// its own random stream, so a longer trial draws the same garment.
+    pub fn new(seed: u64, index: u64, params: &GarmentParams, scale: f64, duration: f64) -> Self {
+        let drift = drift_signals(seed, "piece", index, params, scale, duration);
+        let (settle, settle_slide) = settle_draw(
+            &mut crate::seed::stream(seed, "piece-settle", index),
+            params,
+            scale,
+        );
         Self {
             drift,
             settle,
@@ -241,9 +252,12 @@ impl PieceState {
     }
 }
 
-/// Drift processes (twist, tilt, tilt) with standard deviations scaled by `scale` (effect c).
+/// Drift processes (twist, tilt, tilt) with standard deviations scaled by `scale` (effect c),
+/// one random stream each (`owner`, `index`, axis).
 fn drift_signals(
-    rng: &mut ChaCha8Rng,
+    seed: u64,
+    owner: &str,
+    index: u64,
     params: &GarmentParams,
     scale: f64,
     duration: f64,
@@ -253,7 +267,15 @@ fn drift_signals(
         params.drift_tilt_rad,
         params.drift_tilt_rad,
     ];
-    sigma.map(|s| RandomSignal::new(rng, scale * s, params.drift_tau_s, duration + 1.0))
+    std::array::from_fn(|axis| {
+        let mut rng = crate::seed::stream(seed, &format!("{owner}-drift-{axis}"), index);
+        RandomSignal::new(
+            &mut rng,
+            scale * sigma[axis],
+            params.drift_tau_s,
+            duration + 1.0,
+        )
+    })
 }
 
 /// How the garment settles after the T-pose (effect e): a rotation vector (twist, tilt,
@@ -288,17 +310,24 @@ pub struct SensorGarment {
     offset: Vector3<f64>,
     offset_rate: Vector3<f64>,
     offset_accel: Vector3<f64>,
+    /// Drift time, s, and its rate: drift advances with the body's activity (a garment
+    /// resting on a still body hardly moves), a quarter as fast at rest.
+    drift_clock: f64,
+    drift_rate: f64,
 }
 
 impl SensorGarment {
-    /// A sensor mounted at `mount` on a garment of `params`, for a trial of `duration` s.
+    /// IMU `index`'s garment, mounted at `mount` on a garment of `params`, for a trial of
+    /// `duration` s; every random draw has its own stream of `seed`.
     pub fn new(
-        rng: &mut ChaCha8Rng,
+        seed: u64,
+        index: u64,
         mount: MountSpec,
         params: GarmentParams,
         looseness_fit: f64,
         duration: f64,
     ) -> Self {
+        let rng = &mut crate::seed::stream(seed, "garment-sensor", index);
         let scale = mount.piece_scale * looseness_fit;
         let normal = Normal::new(0.0, 1.0).expect("unit normal");
         let bone = mount.bone;
@@ -322,10 +351,21 @@ impl SensorGarment {
             rng.random_range(0.7..1.3),
             rng.random_range(0.7..1.3),
         ];
-        let own_drift = drift_signals(rng, &params, own * scale, duration);
-        let (own_settle, own_settle_slide) = settle_draw(rng, &params, own * scale);
+        let own_drift = drift_signals(seed, "sensor", index, &params, own * scale, duration);
+        let (own_settle, own_settle_slide) = settle_draw(
+            &mut crate::seed::stream(seed, "sensor-settle", index),
+            &params,
+            own * scale,
+        );
         let mut params = params;
         params.pose_slip_scale *= scale;
+        // A close-fitting piece (hat, gloves, shoes) follows its limb sooner.
+        // (no faster than 4 ms: fabric is never stiffer than that, and stiffer springs only
+        // cost integration substeps).
+        let lag_scale = mount.piece_scale.clamp(0.1, 1.0);
+        params.lag_twist_s =
+            (params.lag_twist_s * lag_scale).max(MIN_LAG_S.min(params.lag_twist_s));
+        params.lag_tilt_s = (params.lag_tilt_s * lag_scale).max(MIN_LAG_S.min(params.lag_tilt_s));
         params.lag_limit_twist_rad *= scale.max(0.05);
         params.lag_limit_tilt_rad *= scale.max(0.05);
         params.offset_limit_m *= scale.max(0.05);
@@ -345,6 +385,8 @@ impl SensorGarment {
             offset: Vector3::zeros(),
             offset_rate: Vector3::zeros(),
             offset_accel: Vector3::zeros(),
+            drift_clock: 0.0,
+            drift_rate: DRIFT_RATE_AT_REST,
         }
     }
 
@@ -408,6 +450,11 @@ impl SensorGarment {
         }
         self.lag_accel = acc;
         self.offset_accel = acc_offset;
+        // The drift clock's rate follows the limb's angular speed, smoothed over half a
+        // second so the drift stays smooth.
+        let target = (DRIFT_RATE_AT_REST + omega.norm() / 2.0).min(2.0);
+        self.drift_clock += self.drift_rate * dt;
+        self.drift_rate += (target - self.drift_rate) * (1.0 - (-dt / 0.5).exp());
     }
 
     /// The displacement at time `t` for the pose `features`, with the lag springs
@@ -430,10 +477,11 @@ impl SensorGarment {
             self.params.lag_limit_tilt_rad,
             self.params.lag_limit_tilt_rad,
         ];
+        let drift_time = self.drift_clock + self.drift_rate * h;
         let mut rotation = Vector3::zeros();
         for k in 0..3 {
-            let drift =
-                piece.drift[k].at(t) * self.params.piece_correlation + self.own_drift[k].at(t);
+            let drift = piece.drift[k].at(drift_time) * self.params.piece_correlation
+                + self.own_drift[k].at(drift_time);
             let settle = settle_weight
                 * (piece.settle[k] * self.params.piece_correlation + self.own_settle[k]);
             let lag = limits[k] * (lag_now[k] / limits[k]).tanh();
@@ -447,18 +495,17 @@ impl SensorGarment {
             * (piece.settle_slide * self.params.piece_correlation + self.own_settle_slide);
         let along = slide + settle_slide;
         let position = q_slip * (self.mount.position + self.axes[0] * along) + offset;
-        // The gap grows where the mount point moves off the skin and where the fabric
-        // bunches; it shrinks where the fabric is pulled taut.
+        // The gap grows where the mount point moves off the skin (the lag spring's outward
+        // translation) and where the fabric bunches (elbow, knee); it shrinks where the
+        // fabric is pulled taut (a raised arm, a flexed hip).
         let outward = self.mount.position - self.axes[0] * self.axes[0].dot(&self.mount.position);
         let outward = if outward.norm() > 1e-9 {
             outward.normalize()
         } else {
             self.axes[1]
         };
-        let gap_mm = (self.params.ir_gap_mm * (1.0 + gap_pose)
-            + 1000.0 * offset.dot(&outward)
-            + 200.0 * along.abs())
-        .max(0.0);
+        let gap_mm =
+            (self.params.ir_gap_mm * (1.0 + gap_pose) + 1000.0 * offset.dot(&outward)).max(0.0);
         Displacement {
             q_segment_sensor: q_slip * self.mount.rotation * self.don,
             position,
@@ -468,6 +515,10 @@ impl SensorGarment {
 
     /// Effect (a): the slip rotation (bone, across 1, across 2; rad), the slide along the
     /// bone (m) and the relative change of the skin gap, for this sensor's segment.
+    ///
+    /// Left and right mirror each other: the across-2 axis (`bone × forward`) already turns
+    /// with the side, so the twist and the tilt about the forward axis carry the side's sign
+    /// `s` and the third component does not.
     fn pose_slip(&self, f: &PoseFeatures) -> ([f64; 3], f64, f64) {
         let k = self.params.pose_slip_scale;
         let g = &self.pose_gain;
@@ -481,7 +532,7 @@ impl SensorGarment {
                 (
                     [
                         s * (0.38 * raised + 0.14 * forward),
-                        0.13 * f.arm_horizontal[side],
+                        s * 0.13 * f.arm_horizontal[side],
                         0.09 * forward,
                     ],
                     -0.045 * raised,
@@ -496,7 +547,7 @@ impl SensorGarment {
                 (
                     [
                         s * (0.26 * bend + 0.12 * raised),
-                        0.06 * bend,
+                        s * 0.06 * bend,
                         0.04 * raised,
                     ],
                     -0.03 * bend - 0.025 * raised,
@@ -505,8 +556,9 @@ impl SensorGarment {
             }
             segment::L_HAND | segment::R_HAND => {
                 let side = usize::from(seg == segment::R_HAND);
+                let s = if side == 0 { 1.0 } else { -1.0 };
                 (
-                    [0.1 * f.elbow[side], 0.05 * f.arm_raise[side], 0.0],
+                    [s * 0.1 * f.elbow[side], s * 0.05 * f.arm_raise[side], 0.0],
                     0.0,
                     0.0,
                 )
@@ -522,8 +574,10 @@ impl SensorGarment {
             }
             segment::PELVIS => {
                 let flex = 0.5 * (f.hip_flexion[0] + f.hip_flexion[1]);
+                // The waistband tilts sideways with the difference of the hips (walking).
+                let difference = f.hip_flexion[0] - f.hip_flexion[1];
                 (
-                    [-0.15 * f.trunk_twist, 0.02 * flex, 0.09 * flex],
+                    [-0.15 * f.trunk_twist, 0.03 * difference, 0.09 * flex],
                     0.01 * flex,
                     0.2 * flex,
                 )
@@ -533,7 +587,7 @@ impl SensorGarment {
                 let s = if side == 0 { 1.0 } else { -1.0 };
                 let flex = f.hip_flexion[side];
                 (
-                    [s * 0.22 * flex, 0.05 * flex.abs(), 0.06 * f.knee[side]],
+                    [s * 0.22 * flex, s * 0.05 * flex.abs(), 0.06 * f.knee[side]],
                     -0.03 * flex.abs() - 0.015 * f.knee[side],
                     -0.3 * flex.abs(),
                 )
@@ -543,7 +597,7 @@ impl SensorGarment {
                 let s = if side == 0 { 1.0 } else { -1.0 };
                 let knee = f.knee[side];
                 (
-                    [s * 0.17 * knee, 0.09 * knee, 0.03 * f.hip_flexion[side]],
+                    [s * 0.17 * knee, s * 0.09 * knee, 0.03 * f.hip_flexion[side]],
                     -0.04 * knee,
                     0.3 * knee,
                 )
@@ -562,14 +616,12 @@ impl SensorGarment {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
 
     fn upper_arm_sensor(looseness: Looseness) -> (SensorGarment, Vec<PieceState>) {
         sensor_with(looseness.params())
     }
 
     fn sensor_with(params: GarmentParams) -> (SensorGarment, Vec<PieceState>) {
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
         let mount = MountSpec {
             segment: segment::L_UPPER_ARM,
             piece_index: 0,
@@ -578,11 +630,89 @@ mod tests {
             position: Vector3::new(0.0, 0.16, 0.05),
             bone: Vector3::y(),
         };
-        let pieces = vec![PieceState::new(&mut rng, &params, 1.0, 60.0)];
-        (
-            SensorGarment::new(&mut rng, mount, params, 1.0, 60.0),
-            pieces,
-        )
+        let pieces = vec![PieceState::new(11, 0, &params, 1.0, 60.0)];
+        (SensorGarment::new(11, 0, mount, params, 1.0, 60.0), pieces)
+    }
+
+    #[test]
+    fn left_and_right_slip_mirror_each_other() {
+        // The same gains on both sides (same seed and index), mirrored mounts, a pose that
+        // is its own mirror image: the right sleeve's pose-dependent slip mirrors the left's.
+        let params = Looseness::Loose.params();
+        let mirror = |v: Vector3<f64>| Vector3::new(v.x, -v.y, v.z);
+        let mount = |segment, bone: Vector3<f64>, position: Vector3<f64>| MountSpec {
+            segment,
+            piece_index: 0,
+            piece_scale: 1.0,
+            rotation: UnitQuaternion::identity(),
+            position,
+            bone,
+        };
+        let pose = PoseFeatures {
+            arm_raise: [0.6; 2],
+            arm_horizontal: [0.9; 2],
+            arm_forward: [0.4; 2],
+            elbow: [0.5; 2],
+            hip_flexion: [0.4; 2],
+            knee: [0.6; 2],
+            ..Default::default()
+        };
+        for (left, right, bone, position) in [
+            (
+                segment::L_UPPER_ARM,
+                segment::R_UPPER_ARM,
+                Vector3::y(),
+                Vector3::new(0.0, 0.16, 0.05),
+            ),
+            (
+                segment::L_FOREARM,
+                segment::R_FOREARM,
+                Vector3::y(),
+                Vector3::new(0.03, 0.12, 0.04),
+            ),
+            (
+                segment::L_HAND,
+                segment::R_HAND,
+                Vector3::y(),
+                Vector3::new(0.0, 0.08, 0.02),
+            ),
+            (
+                segment::L_THIGH,
+                segment::R_THIGH,
+                -Vector3::z(),
+                Vector3::new(0.02, 0.06, -0.2),
+            ),
+            (
+                segment::L_SHANK,
+                segment::R_SHANK,
+                -Vector3::z(),
+                Vector3::new(0.05, 0.0, -0.2),
+            ),
+        ] {
+            let l = SensorGarment::new(5, 0, mount(left, bone, position), params, 1.0, 60.0);
+            let r = SensorGarment::new(
+                5,
+                0,
+                mount(right, mirror(bone), mirror(position)),
+                params,
+                1.0,
+                60.0,
+            );
+            // In the axes (bone, forward, bone × forward), which mirror with the side, a
+            // mirrored slip has the twist and the forward tilt negated and the third equal.
+            let ((sl, slide_l, gap_l), (sr, slide_r, gap_r)) =
+                (l.pose_slip(&pose), r.pose_slip(&pose));
+            assert!(
+                (sr[0] + sl[0]).abs() < 1e-12 && (sr[1] + sl[1]).abs() < 1e-12,
+                "segment {left}: {sl:?} vs {sr:?}"
+            );
+            assert!(
+                (sr[2] - sl[2]).abs() < 1e-12,
+                "segment {left}: {sl:?} vs {sr:?}"
+            );
+            assert!((slide_l - slide_r).abs() < 1e-12 && (gap_l - gap_r).abs() < 1e-12);
+            assert!(sl[1].abs() > 1e-3, "segment {left} tilts");
+        }
     }
 
     #[test]
@@ -605,6 +735,33 @@ mod tests {
             assert!((lo..hi).contains(&change), "{looseness}: {change:.1}°");
             // The sleeve rides towards the shoulder: the mount moves up the bone (−y here).
             assert!(b.position.y < a.position.y, "{looseness}");
+        }
+    }
+
+    #[test]
+    fn a_longer_trial_draws_the_same_garment() {
+        let params = Looseness::Loose.params();
+        let mount = MountSpec {
+            segment: segment::L_FOREARM,
+            piece_index: 0,
+            piece_scale: 1.0,
+            rotation: UnitQuaternion::identity(),
+            position: Vector3::new(0.0, 0.1, 0.04),
+            bone: Vector3::y(),
+        };
+        let short = SensorGarment::new(9, 2, mount, params, 1.0, 20.0);
+        let long = SensorGarment::new(9, 2, mount, params, 1.0, 200.0);
+        let (ps, pl) = (
+            vec![PieceState::new(9, 0, &params, 1.0, 20.0)],
+            vec![PieceState::new(9, 0, &params, 1.0, 200.0)],
+        );
+        let f = PoseFeatures::default();
+        for t in [1.0, 10.0, 19.0] {
+            let (a, b) = (
+                short.displacement(t, &f, &ps, 0.0),
+                long.displacement(t, &f, &pl, 0.0),
+            );
+            assert!(a.q_segment_sensor.angle_to(&b.q_segment_sensor) < 1e-12);
         }
     }
 

@@ -81,10 +81,11 @@ pub struct Temperature {
 }
 
 impl Temperature {
-    /// Draw a temperature history for a trial of `duration` s.
-    pub fn new(rng: &mut ChaCha8Rng, duration: f64) -> Self {
+    /// Draw a temperature history for a trial of `duration` s in a room at `ambient_c` °C
+    /// (one room per trial: every node of a garment starts from the same ambient).
+    pub fn new(rng: &mut ChaCha8Rng, ambient_c: f64, duration: f64) -> Self {
         Self {
-            ambient_c: rng.random_range(19.0..25.0),
+            ambient_c,
             skin_c: rng.random_range(29.0..33.0),
             tau_s: rng.random_range(300.0..900.0),
             warm_start: rng.random_range(0.0..0.7),
@@ -250,7 +251,7 @@ mod tests {
     #[test]
     fn temperature_warms_towards_skin() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let temp = Temperature::new(&mut rng, 4000.0);
+        let temp = Temperature::new(&mut rng, 21.0, 4000.0);
         assert!(temp.at(3600.0) > temp.at(0.0) + 2.0);
         assert!(temp.at(3600.0) < 34.0);
     }

@@ -55,23 +55,52 @@ pub struct MagneticEnvironment {
     dipoles: Vec<Dipole>,
 }
 
+/// Least horizontal distance of a room dipole from the subject's path, m.
+pub const PATH_CLEARANCE_M: f64 = 1.2;
+
 /// µ0/4π in µT·m/A.
 const MU0_OVER_4PI_UT: f64 = 0.1;
 
 impl MagneticEnvironment {
-    /// Earth's field with `count` random dipoles placed 1–4 m from the origin near floor to
-    /// waist height (furniture, radiators, reinforced floors), with moments of 2–15 A·m²
-    /// (a few µT at a metre).
-    pub fn new(rng: &mut ChaCha8Rng, earth: EarthField, count: usize) -> Self {
+    /// Earth's field with `count` random dipoles placed 1–4 m from a point of the subject's
+    /// `path`, near floor to waist height (furniture, radiators, reinforced floors), with
+    /// moments of 2–15 A·m² (a few µT at a metre), each at least [`PATH_CLEARANCE_M`]
+    /// (horizontally) from every point of `path` (the best of 32 tries if none is clear).
+    pub fn new(
+        rng: &mut ChaCha8Rng,
+        earth: EarthField,
+        count: usize,
+        path: &[Vector3<f64>],
+    ) -> Self {
+        let clearance = |p: &Vector3<f64>| {
+            path.iter()
+                .map(|q| (p.xy() - q.xy()).norm())
+                .fold(f64::INFINITY, f64::min)
+        };
         let dipoles = (0..count)
             .map(|_| {
-                let bearing = rng.random_range(0.0..std::f64::consts::TAU);
-                let distance = rng.random_range(1.0..4.0);
-                let position = Vector3::new(
-                    distance * bearing.cos(),
-                    distance * bearing.sin(),
-                    rng.random_range(0.0..1.0),
-                );
+                let mut best: Option<(f64, Vector3<f64>)> = None;
+                for _ in 0..32 {
+                    let centre = match path.len() {
+                        0 => Vector3::zeros(),
+                        n => path[rng.random_range(0..n)],
+                    };
+                    let bearing = rng.random_range(0.0..std::f64::consts::TAU);
+                    let distance = rng.random_range(1.0..4.0);
+                    let candidate = Vector3::new(
+                        centre.x + distance * bearing.cos(),
+                        centre.y + distance * bearing.sin(),
+                        rng.random_range(0.0..1.0),
+                    );
+                    let clear = clearance(&candidate);
+                    if best.is_none_or(|(c, _)| clear > c) {
+                        best = Some((clear, candidate));
+                    }
+                    if clear >= PATH_CLEARANCE_M {
+                        break;
+                    }
+                }
+                let position = best.map(|(_, p)| p).unwrap_or_default();
                 let direction = Vector3::new(
                     rng.random_range(-1.0..1.0),
                     rng.random_range(-1.0..1.0),
@@ -143,7 +172,13 @@ mod tests {
         assert!((near.z - 2.0).abs() < 1e-12);
         assert!((near.z / far.z - 8.0).abs() < 1e-9);
         let mut rng = ChaCha8Rng::seed_from_u64(2);
-        let room = MagneticEnvironment::new(&mut rng, EarthField::default(), 3);
+        let path = vec![Vector3::zeros(), Vector3::new(3.0, 0.0, 0.0)];
+        let room = MagneticEnvironment::new(&mut rng, EarthField::default(), 3, &path);
+        for dipole in &room.dipoles {
+            for p in &path {
+                assert!((dipole.position.xy() - p.xy()).norm() >= PATH_CLEARANCE_M - 1e-9);
+            }
+        }
         let delta = room.field(&Vector3::new(0.0, 0.0, 1.0)) - EarthField::default().enu();
         assert!(delta.norm() > 0.01 && delta.norm() < 20.0, "{delta}");
     }

@@ -246,13 +246,20 @@ impl Simulation {
                 spec.ticks_per_datagram, samples_per_tick, max_ticks
             )));
         }
-        let mut piece_rng = seed::stream(spec.seed, "garment-piece", 0);
         let pieces: Vec<PieceState> = nodes_layout
             .iter()
-            .map(|n| PieceState::new(&mut piece_rng, &params, piece_scale(&n.piece), duration))
+            .enumerate()
+            .map(|(i, n)| {
+                PieceState::new(
+                    spec.seed,
+                    i as u64,
+                    &params,
+                    piece_scale(&n.piece),
+                    duration,
+                )
+            })
             .collect();
         let mut sensors = Vec::with_capacity(skeleton.imu_count());
-        let mut garment_rng = seed::stream(spec.seed, "garment-sensor", 0);
         for imu in skeleton.imu_slots() {
             let segment = skeleton.segment(imu.segment).expect("slot on a segment");
             let node = nodes_layout
@@ -275,7 +282,8 @@ impl Simulation {
                 },
                 has_ir: imu.index_in_segment == 0 && segment.ir().is_some(),
                 garment: SensorGarment::new(
-                    &mut garment_rng,
+                    spec.seed,
+                    imu.imu as u64,
                     mount,
                     params,
                     spec.subject.fit_looseness,
@@ -290,6 +298,10 @@ impl Simulation {
         }
         let mut clock_rng = seed::stream(spec.seed, "clock", 0);
         let mut temp_rng = seed::stream(spec.seed, "temperature", 0);
+        let ambient_c = rand::RngExt::random_range(
+            &mut seed::stream(spec.seed, "room-temperature", 0),
+            19.0..25.0,
+        );
         let nodes = nodes_layout
             .into_iter()
             .map(|layout| {
@@ -314,12 +326,21 @@ impl Simulation {
                     batch: Vec::new(),
                     batch_first_tick: 0,
                     last_tick_time: None,
-                    temperature: Temperature::new(&mut temp_rng, duration),
+                    temperature: Temperature::new(&mut temp_rng, ambient_c, duration),
                 }
             })
             .collect();
         let mut room_rng = seed::stream(spec.seed, "room", 0);
-        let magnetic = MagneticEnvironment::new(&mut room_rng, spec.earth_field, spec.room_dipoles);
+        // Furniture stands beside the subject's path, not on it.
+        let mut pose = BodyPose::identity(segments);
+        let path: Vec<Vector3<f64>> = (0..=(duration / 0.5) as usize)
+            .map(|i| {
+                motion.sample(i as f64 * 0.5, &mut pose);
+                pose.pelvis_position
+            })
+            .collect();
+        let magnetic =
+            MagneticEnvironment::new(&mut room_rng, spec.earth_field, spec.room_dipoles, &path);
         let standing_offset = standing_offset(&skeleton);
         let stencil = Stencil {
             poses: std::array::from_fn(|_| BodyPose::identity(segments)),
@@ -470,6 +491,7 @@ impl Simulation {
     }
 
     fn tick(&mut self, node_index: usize, t: f64) {
+        self.apply_clock_jumps(node_index, t);
         self.sample_stencil(t);
         let h = self.motion.differentiation_step();
         let node = &self.nodes[node_index];
@@ -543,20 +565,6 @@ impl Simulation {
         }
         let node = &mut self.nodes[node_index];
         node.last_tick_time = Some(t);
-        for fault in &self.spec.faults {
-            if let Fault::ClockJump {
-                node: id,
-                at_s,
-                jump_us,
-            } = fault
-            {
-                let previous = node.clock.tick_time_s(node.next_tick.saturating_sub(1));
-                if *id == node.info.node_id && previous < *at_s && t >= *at_s {
-                    // A jump starts a new batch so one datagram never spans it.
-                    node.clock.jump_us += jump_us;
-                }
-            }
-        }
         if !silent {
             node.batch.extend(samples);
         }
@@ -565,6 +573,31 @@ impl Simulation {
             node.next_tick - node.batch_first_tick >= u64::from(self.spec.ticks_per_datagram);
         if full {
             self.flush_node(node_index, t);
+        }
+    }
+
+    /// A device-clock jump due at this tick: the batch so far is sent with the old clock,
+    /// and this tick starts a new batch on the jumped clock, so no datagram spans a jump.
+    fn apply_clock_jumps(&mut self, node_index: usize, t: f64) {
+        let node = &self.nodes[node_index];
+        let id = node.info.node_id;
+        let previous = node.clock.tick_time_s(node.next_tick.saturating_sub(1));
+        let jump: i64 = self
+            .spec
+            .faults
+            .iter()
+            .filter_map(|f| match f {
+                Fault::ClockJump {
+                    node,
+                    at_s,
+                    jump_us,
+                } if *node == id && previous < *at_s && t >= *at_s => Some(*jump_us),
+                _ => None,
+            })
+            .sum();
+        if jump != 0 {
+            self.flush_node(node_index, t);
+            self.nodes[node_index].clock.jump_us += jump;
         }
     }
 

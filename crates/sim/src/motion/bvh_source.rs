@@ -5,7 +5,8 @@
 //! not differentiated as finely as procedural motion: each segment's orientation and the
 //! pelvis path are smoothed with a Gaussian of one frame's standard deviation, read back
 //! as a C² cubic B-spline, and the sensor model differentiates over a whole frame
-//! (a smoothed finite difference, like TransPose's n-frame differences).
+//! (a smoothed finite difference, like TransPose's n-frame differences). Playback starts
+//! from rest after the blend out of the T-pose and speeds up smoothly (no jolt).
 
 use mocap_bvh::{RetargetedClip, Segment};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -135,7 +136,7 @@ impl MotionSource for BvhMotion {
 
     fn sample(&self, t: f64, out: &mut BodyPose) {
         let start = CALIBRATION_HOLD_S + CALIBRATION_EXIT_S;
-        self.clip_pose((t - start).clamp(0.0, self.clip_duration), out);
+        self.clip_pose(clip_time(t - start).clamp(0.0, self.clip_duration), out);
         if t < start {
             // The calibration T-pose, facing where the clip starts, then a blend into it.
             let mut t_pose = Posture::t_pose();
@@ -159,6 +160,23 @@ impl MotionSource for BvhMotion {
     }
 }
 
+/// Seconds over which playback speeds up from a standstill to the clip's own rate.
+const PLAYBACK_RAMP_S: f64 = 1.0;
+
+/// Clip time `since` seconds after playback starts: the clip starts from rest (where the
+/// blend from the T-pose left it) and reaches its own rate after [`PLAYBACK_RAMP_S`] with a
+/// continuous speed, `R·u²(2 − u)` for `u = since/R`, instead of jumping to full speed.
+fn clip_time(since: f64) -> f64 {
+    if since <= 0.0 {
+        return 0.0;
+    }
+    if since >= PLAYBACK_RAMP_S {
+        return since;
+    }
+    let u = since / PLAYBACK_RAMP_S;
+    PLAYBACK_RAMP_S * u * u * (2.0 - u)
+}
+
 /// Gaussian smoothing with a standard deviation of `sigma` samples, edges clamped.
 fn gaussian_smooth(values: &[f64], sigma: f64) -> Vec<f64> {
     let radius = (3.0 * sigma).ceil() as isize;
@@ -176,4 +194,25 @@ fn gaussian_smooth(values: &[f64], sigma: f64) -> Vec<f64> {
                 / total
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn playback_speeds_up_smoothly() {
+        let h = 1e-6;
+        let speed = |t: f64| (clip_time(t + h) - clip_time(t - h)) / (2.0 * h);
+        assert!(speed(h).abs() < 1e-5, "starts from rest");
+        assert!(
+            (speed(PLAYBACK_RAMP_S) - 1.0).abs() < 1e-5,
+            "reaches the clip's rate"
+        );
+        assert!(
+            (clip_time(PLAYBACK_RAMP_S) - PLAYBACK_RAMP_S).abs() < 1e-12,
+            "continuous"
+        );
+        assert!((clip_time(5.0) - 5.0).abs() < 1e-12);
+    }
 }

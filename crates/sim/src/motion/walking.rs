@@ -129,13 +129,13 @@ impl WalkingMotion {
         let phase = self.phase.at(t);
         p.set(
             Dof::Heading,
-            self.heading.at(t) + g * 4.0 * DEG * (TAU * phase).cos(),
+            self.heading.at(t) - g * 4.0 * DEG * (TAU * phase).cos(),
         );
         p.set(Dof::PositionX, self.east.at(t));
         p.set(Dof::PositionY, self.north.at(t));
         p.set(
             Dof::PositionZ,
-            g * (-0.015 + 0.02 * (2.0 * TAU * phase).cos()),
+            g * (-0.015 - 0.02 * (2.0 * TAU * phase).cos()),
         );
         p.set(
             Dof::PelvisPitch,
@@ -143,9 +143,9 @@ impl WalkingMotion {
         );
         p.set(Dof::PelvisRoll, g * 3.0 * DEG * (TAU * phase).sin());
         // The trunk counter-rotates so that the chest and head stay steadier than the pelvis.
-        p.set(Dof::LumbarTwist, -g * 6.0 * DEG * (TAU * phase).cos());
+        p.set(Dof::LumbarTwist, g * 6.0 * DEG * (TAU * phase).cos());
         p.set(Dof::LumbarFlexion, g * 4.0 * DEG);
-        p.set(Dof::NeckTwist, g * 2.0 * DEG * (TAU * phase).cos());
+        p.set(Dof::NeckTwist, -g * 2.0 * DEG * (TAU * phase).cos());
         for side in Side::BOTH {
             let leg_phase = match side {
                 Side::Left => phase,
