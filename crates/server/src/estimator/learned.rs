@@ -27,8 +27,9 @@
 //! frame. With the orientation feature every input is relative to the head's first IMU, so
 //! while that one is held every joint falls back. A non-finite network output, or a failed
 //! inference, makes the joints it feeds fall back the same way. The other joints keep the
-//! network's estimate: the network sees one frozen input among many, which the fallback
-//! test bounds (`tests/learned_fallback.rs`).
+//! network's estimate although the network sees one frozen input among its many: the
+//! fallback covers the joints whose Eq. 2 reads the sensor, not every way a dense layer
+//! may mix a stale input into other outputs (a limit of the per-joint fallback).
 
 mod end_to_end;
 mod features;

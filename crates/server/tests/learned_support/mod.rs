@@ -181,11 +181,19 @@ pub fn read_safetensors(path: &std::path::Path) -> HashMap<String, Tensor> {
         if name == "__metadata__" {
             continue;
         }
-        let shape = entry["shape"].as_array().unwrap().iter().map(|d| d.as_u64().unwrap() as usize).collect();
+        let shape = entry["shape"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|d| d.as_u64().unwrap() as usize)
+            .collect();
         let [start, end] = [0, 1].map(|i| entry["data_offsets"][i].as_u64().unwrap() as usize);
         let raw = &data[start..end];
         let values = match entry["dtype"].as_str().unwrap() {
-            "F32" => raw.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect(),
+            "F32" => raw
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect(),
             "U8" => raw.iter().map(|&b| f32::from(b)).collect(),
             other => panic!("unexpected dtype {other}"),
         };
