@@ -359,10 +359,18 @@ impl<T: Real> Filter<T> {
             }
         }
         let q = self.q_nwu_sensor;
+        // During start-up the correction is faster, and so must the low-pass be: a slow
+        // low-pass inside a fast correction loop makes a wrong start ring for seconds.
+        let factor = self
+            .robust
+            .as_ref()
+            .map_or(T::one(), |r| r.gain_factor(self.since_init_s));
         if let Some((tau, state)) = self.robust.as_mut().and_then(|r| r.accel_lowpass.as_mut()) {
             let accel_earth = to_earth(&q, accel);
             let filtered = match state {
-                Some(filtered) => *filtered + (accel_earth - *filtered) * lowpass_weight(dt, *tau),
+                Some(filtered) => {
+                    *filtered + (accel_earth - *filtered) * lowpass_weight(dt, *tau / factor)
+                }
                 None => accel_earth,
             };
             *state = Some(filtered);

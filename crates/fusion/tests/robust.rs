@@ -142,25 +142,46 @@ fn rest_detector_learns_the_gyroscope_bias() {
 }
 
 #[test]
-fn zeta_learns_the_bias_from_the_gradient() {
-    let bias = 0.5f64.to_radians();
-    // ζ integrates the gradient's direction, so it needs Madgwick's full MARG gradient to
-    // see a bias about up (heading-only mode feeds it the gravity part alone).
+fn zeta_integrates_the_normalised_gradient_as_the_report_defines() {
+    // Report eq. 47–48: ω_ε = 2 q̂* ⊗ ∇f̂ (the normalised gradient step), ω_b += ζ ω_ε Δt.
+    // At the identity with gravity seen tilted towards +y, the gravity gradient (eq. 25–26)
+    // is (0, −2a_y, 0, 0): its direction is (0, −1, 0, 0), so ω_ε = (−2, 0, 0) and one step
+    // moves the bias by ζ·Δt·(−2, 0, 0). (With constant-magnitude updates, ζ chatters about
+    // the bias instead of settling on it — one reason it is off by default; the rest
+    // detector estimates the bias.)
+    let zeta = 0.5;
     let settings = Settings {
         beta_rad_per_s: 0.1,
         robust: Some(RobustSettings {
+            gravity_time_constant_s: None,
+            accel_earth_lowpass_s: None,
             heading_time_constant_s: None,
+            startup: None,
             rest_bias: None,
-            zeta_rad_per_s2: 0.02,
-            ..RobustSettings::default()
+            zeta_rad_per_s2: zeta,
+            mag_rejection: None,
+            accel_rejection: None,
         }),
     };
-    let status = rest_with_bias(settings, bias, 120.0).status();
-    assert!(
-        (status.gyro_bias_rad_per_s[2] - bias).abs() < 0.2 * bias,
-        "{:?}",
-        status.gyro_bias_rad_per_s
-    );
+    let mut filter = Filter::<f64>::new(settings).unwrap();
+    let g = 9.80665;
+    filter
+        .update(
+            0.0,
+            &mocap_fusion::Sample::imu(Vector3::zeros(), Vector3::new(0.0, 0.0, g)),
+        )
+        .unwrap();
+    assert_eq!(filter.status().gyro_bias_rad_per_s, [0.0; 3]);
+    filter
+        .update(
+            DT,
+            &mocap_fusion::Sample::imu(Vector3::zeros(), Vector3::new(0.0, 0.5 * g, g)),
+        )
+        .unwrap();
+    let bias = filter.status().gyro_bias_rad_per_s;
+    let expected = -2.0 * zeta * DT;
+    assert!((bias[0] - expected).abs() < 1e-12, "{bias:?} vs {expected}");
+    assert!(bias[1].abs() < 1e-12 && bias[2].abs() < 1e-12, "{bias:?}");
 }
 
 /// Worst inclination error (rad) over a 20 s rest at a tilt with a 0.2 s, 30 m/s² shock,

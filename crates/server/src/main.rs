@@ -19,6 +19,12 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the service: garment datagrams in over UDP, 30 fps joint angles out.
+    Run(mocap_server::cli::RunArgs),
+    /// Replay a recording through the pipeline, as fast as possible or in real time.
+    Replay(mocap_server::cli::ReplayArgs),
+    /// The whole system on loopback: a simulated garment streams into the service.
+    Demo(mocap_server::cli::DemoArgs),
     /// Simulate a loose garment: to an MCAP file, live over UDP, or the benchmark set.
     Simulate(mocap_server::simulate::SimulateArgs),
 }
@@ -49,7 +55,11 @@ fn main() -> ExitCode {
 }
 
 fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
+    init_logging(matches!(cli.command, Command::Run(_)));
     match cli.command {
+        Command::Run(args) => mocap_server::cli::run(&args).map(|()| ExitCode::SUCCESS),
+        Command::Replay(args) => mocap_server::cli::replay(&args).map(|()| ExitCode::SUCCESS),
+        Command::Demo(args) => mocap_server::cli::demo(&args).map(|()| ExitCode::SUCCESS),
         Command::Simulate(args) => {
             let stop = interrupt_flag().context("installing the Ctrl-C handler")?;
             let outcome = mocap_server::simulate::run(&args, &stop)?;
@@ -61,6 +71,23 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             })
         }
     }
+}
+
+/// Structured logs on stderr (stdout carries the joint angles). `RUST_LOG` filters them
+/// (default: `info` for `run`, `warn` otherwise); `MOCAPD_LOG_FORMAT=json` for JSON lines.
+fn init_logging(service: bool) {
+    let default = if service { "info" } else { "warn" };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false);
+    let _ = if std::env::var("MOCAPD_LOG_FORMAT").as_deref() == Ok("json") {
+        builder.json().try_init()
+    } else {
+        builder.try_init()
+    };
 }
 
 /// Help and version go to stdout with exit 0; a usage error becomes one line on stderr

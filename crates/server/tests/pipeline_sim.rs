@@ -86,7 +86,13 @@ fn frames_are_continuous_and_calibration_happens_in_the_t_pose() {
         .frames
         .iter()
         .position(|f| f.new_calibration.is_some())
-        .expect("calibrated");
+        .unwrap_or_else(|| {
+            panic!(
+                "not calibrated: {:?} {:?}",
+                run.pipeline.calibration_search(),
+                run.pipeline.counters().calibration_windows_rejected
+            )
+        });
     let t = calibrated_at as f64 / 30.0;
     assert!(
         (1.5..3.0).contains(&t),

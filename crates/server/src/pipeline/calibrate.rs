@@ -40,7 +40,7 @@ impl Default for AutoCalibrationSettings {
             window_s: 1.2,
             still_gyro_rad_s: 0.25,
             still_accel_m_s2: 1.0,
-            settle_s: 1.0,
+            settle_s: 1.5,
             calibration: CalibrationSettings::default(),
         }
     }

@@ -242,11 +242,13 @@ impl Service {
         let mut next_diagnostics = clock.now_ns() + 1_000_000_000;
         tokio::pin!(shutdown);
         loop {
-            let started = Instant::now();
+            // Set when a branch wakes: processing is what follows, not the wait.
+            let started;
             tokio::select! {
                 biased;
                 () = &mut shutdown => break,
                 received = socket.recv_from(&mut buffer) => {
+                    started = Instant::now();
                     let (len, _) = received.map_err(ServiceError::Socket)?;
                     let now = clock.now_ns();
                     recorder.datagram(&buffer[..len], now);
@@ -258,8 +260,12 @@ impl Service {
                         pipeline.push_datagram(&buffer[..len], now, &mut out);
                     }
                 }
-                _ = tick.tick() => pipeline.poll(clock.now_ns(), &mut out),
+                _ = tick.tick() => {
+                    started = Instant::now();
+                    pipeline.poll(clock.now_ns(), &mut out);
+                }
                 Some(command) = commands.recv() => {
+                    started = Instant::now();
                     handle_command(command, &mut pipeline, &mut recorder);
                 }
             }

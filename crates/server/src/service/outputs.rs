@@ -199,10 +199,10 @@ impl Recorder {
     /// Record a frame (and the calibration it brought, if any).
     pub fn frame(&mut self, frame: &FrameOutput, calibration: Option<&Calibration>) {
         let Some(writer) = &self.writer else { return };
-        if let Some(new) = &frame.new_calibration {
-            if let Err(error) = write_calibration(writer, new) {
-                tracing::warn!(%error, "could not record the calibration");
-            }
+        if let Some(new) = &frame.new_calibration
+            && let Err(error) = write_calibration(writer, new)
+        {
+            tracing::warn!(%error, "could not record the calibration");
         }
         for record in frame_records(frame, &self.skeleton, calibration) {
             writer.try_write(record);
