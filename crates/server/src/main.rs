@@ -27,6 +27,10 @@ enum Command {
     Demo(mocap_server::cli::DemoArgs),
     /// Simulate a loose garment: to an MCAP file, live over UDP, or the benchmark set.
     Simulate(mocap_server::simulate::SimulateArgs),
+    /// Score recordings with ground truth: per-joint and overall Euler and geodesic errors.
+    Eval(mocap_server::commands::EvalArgs),
+    /// Export simulated recordings as training data for the learned estimators.
+    Dataset(mocap_server::commands::DatasetArgs),
 }
 
 /// Exit code of a run stopped by SIGINT or SIGTERM (128 + SIGINT, the shell convention).
@@ -60,6 +64,16 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Run(args) => mocap_server::cli::run(&args).map(|()| ExitCode::SUCCESS),
         Command::Replay(args) => mocap_server::cli::replay(&args).map(|()| ExitCode::SUCCESS),
         Command::Demo(args) => mocap_server::cli::demo(&args).map(|()| ExitCode::SUCCESS),
+        Command::Eval(args) => mocap_server::commands::eval(&args).map(|()| ExitCode::SUCCESS),
+        Command::Dataset(args) => {
+            let stop = interrupt_flag().context("installing the Ctrl-C handler")?;
+            let complete = mocap_server::commands::dataset(&args, &stop)?;
+            Ok(if complete {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(EXIT_INTERRUPTED)
+            })
+        }
         Command::Simulate(args) => {
             let stop = interrupt_flag().context("installing the Ctrl-C handler")?;
             let outcome = mocap_server::simulate::run(&args, &stop)?;

@@ -37,8 +37,9 @@ pub const ARBITRARY_SECONDS: f64 = 140.0;
 /// How many subjects play each BVH clip.
 pub const SUBJECTS_PER_CLIP: usize = 3;
 /// How the manifest's `split` suggestion is chosen.
-pub const SPLIT_RULE: &str = "test-unseen: subjects 11 and 12 (unseen subjects); validation: \
-    subject 10; test-seen: repetition 3 of each pattern of subjects 1-9; train: the rest";
+pub const SPLIT_RULE: &str = "unseen: subjects 11 and 12 (held-out subjects), arbitrary motion \
+    and BVH clips; seen: the five patterns of subjects 1-10, which `mocapd dataset` splits by \
+    trial 64/16/20 into train, validation and test";
 
 /// The benchmark's settings.
 #[derive(Debug, Clone)]
@@ -66,17 +67,13 @@ pub fn trial_seed(benchmark_seed: u64, trial_id: &str) -> u64 {
     mocap_sim::seed::stream(benchmark_seed, trial_id, 0).random()
 }
 
-/// The suggested split of a trial (see [`SPLIT_RULE`]).
-pub fn split(subject: u32, motion: &MotionChoice, repetition: Option<u32>) -> &'static str {
-    match subject {
-        11 | 12 => "test-unseen",
-        10 => "validation",
-        _ if matches!(motion, MotionChoice::Procedural(k) if *k != MotionKind::Arbitrary)
-            && repetition == Some(REPETITIONS) =>
-        {
-            "test-seen"
-        }
-        _ => "train",
+/// The suggested split of a trial (see [`SPLIT_RULE`]): `seen` or `unseen`.
+pub fn split(subject: u32, motion: &MotionChoice, _repetition: Option<u32>) -> &'static str {
+    let subject = subject.to_string();
+    if crate::commands::is_unseen(&subject, motion.name()) {
+        "unseen"
+    } else {
+        "seen"
     }
 }
 
@@ -419,7 +416,7 @@ mod tests {
     }
 
     #[test]
-    fn splits_hold_out_subjects_and_a_repetition() {
+    fn unseen_are_held_out_subjects_and_arbitrary_motion() {
         let trials = plan(&settings(1), &[]);
         let count = |name: &str| {
             trials
@@ -427,10 +424,10 @@ mod tests {
                 .filter(|t| split(t.plan.subject, &t.plan.motion, t.repetition) == name)
                 .count()
         };
-        assert_eq!(count("test-unseen"), 2 * 16);
-        assert_eq!(count("validation"), 16);
-        assert_eq!(count("test-seen"), 9 * 5);
-        assert_eq!(count("train"), 9 * (10 + 1));
+        // 10 seen subjects × 5 patterns × 3 repetitions; unseen: subjects 11-12 (16 trials
+        // each) and the arbitrary trial of subjects 1-10.
+        assert_eq!(count("seen"), 10 * 5 * 3);
+        assert_eq!(count("unseen"), 2 * 16 + 10);
     }
 
     #[test]
