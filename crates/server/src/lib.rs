@@ -15,5 +15,6 @@ pub mod output;
 pub mod pipeline;
 pub mod recording;
 pub mod replay;
+pub mod report;
 pub mod service;
 pub mod simulate;

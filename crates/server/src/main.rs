@@ -31,6 +31,8 @@ enum Command {
     Eval(mocap_server::commands::EvalArgs),
     /// Export simulated recordings as training data for the learned estimators.
     Dataset(mocap_server::commands::DatasetArgs),
+    /// Regenerate docs/report.md (Table I, Figs. 7-9, presets) from a benchmark.
+    Report(mocap_server::report::ReportArgs),
 }
 
 /// Exit code of a run stopped by SIGINT or SIGTERM (128 + SIGINT, the shell convention).
@@ -73,6 +75,28 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             } else {
                 ExitCode::from(EXIT_INTERRUPTED)
             })
+        }
+        Command::Report(args) => {
+            let stop = interrupt_flag().context("installing the Ctrl-C handler")?;
+            let summary = match mocap_server::report::run(&args, &stop) {
+                Err(mocap_server::report::ReportError::Interrupted) => {
+                    eprintln!("mocapd: report interrupted; report.md not written");
+                    return Ok(ExitCode::from(EXIT_INTERRUPTED));
+                }
+                other => other?,
+            };
+            println!(
+                "wrote {} and {} figures from {} trials in {:.1} s{}",
+                summary.report.display(),
+                summary.figures.len(),
+                summary.trials,
+                summary.elapsed_s,
+                summary
+                    .figures_json
+                    .map(|p| format!("; figures and frames dumped beside {}", p.display()))
+                    .unwrap_or_default()
+            );
+            Ok(ExitCode::SUCCESS)
         }
         Command::Simulate(args) => {
             let stop = interrupt_flag().context("installing the Ctrl-C handler")?;
