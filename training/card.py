@@ -22,8 +22,8 @@ def write_model_card(path: str | Path, *, name: str, summary: dict) -> Path:
     path = Path(path)
     kind = summary["output_kind"]
     meaning = (
-        "each IMU's displacement from its nominal mount (paper, method 1: the hybrid; "
-        "the estimator plugs it into Eq. 2)"
+        "each IMU's displacement from its calibration value (paper, method 1: the hybrid; "
+        "the estimator turns each calibration value by it and plugs the result into Eq. 2)"
         if kind == "displacement"
         else "the 12 joint rotations q_parent_child directly (paper, method 2: end-to-end)"
     )

@@ -23,37 +23,38 @@ pub fn euler_zyx(rotation: &UnitQuaternion<f64>) -> [f64; 3] {
 }
 
 /// The hybrid's label for one IMU (paper, Eq. 3 gives `q_segment_sensor`): its
-/// displacement from the nominal mount, `delta = q_segment_sensor_nominal⁻¹ ·
-/// q_segment_sensor`, as Euler `[z, y, x]` (rad).
+/// displacement from a reference mount, `delta = q_segment_sensor_reference⁻¹ ·
+/// q_segment_sensor`, as Euler `[z, y, x]` (rad). mocapd's reference is the IMU's
+/// calibration value (see `mocap_server::estimator::Hybrid` for why).
 pub fn displacement_label(
-    q_segment_sensor_nominal: &UnitQuaternion<f64>,
+    q_segment_sensor_reference: &UnitQuaternion<f64>,
     q_segment_sensor: &UnitQuaternion<f64>,
 ) -> [f64; 3] {
-    euler_zyx(&(q_segment_sensor_nominal.inverse() * q_segment_sensor))
+    euler_zyx(&(q_segment_sensor_reference.inverse() * q_segment_sensor))
 }
 
 /// The hybrid's outputs (paper, method 1) as the sensor-to-segment rotations that replace
-/// the calibration values in Eq. 2: `q_segment_sensor = q_segment_sensor_nominal · delta`
-/// for each IMU, in the spec's output order.
+/// the calibration values in Eq. 2: `q_segment_sensor = q_segment_sensor_reference ·
+/// delta` for each IMU, in the spec's output order ([`displacement_label`] inverted).
 ///
-/// `outputs` has 3 values per IMU; `nominal_mounts` and `q_segment_sensor` one per IMU.
+/// `outputs` has 3 values per IMU; `reference_mounts` and `q_segment_sensor` one per IMU.
 pub fn segment_sensor_rotations(
     outputs: &[f32],
-    nominal_mounts: &[UnitQuaternion<f64>],
+    reference_mounts: &[UnitQuaternion<f64>],
     q_segment_sensor: &mut [UnitQuaternion<f64>],
 ) -> Result<(), ConvertError> {
-    check_len("outputs", outputs.len(), 3 * nominal_mounts.len())?;
+    check_len("outputs", outputs.len(), 3 * reference_mounts.len())?;
     check_len(
         "q_segment_sensor",
         q_segment_sensor.len(),
-        nominal_mounts.len(),
+        reference_mounts.len(),
     )?;
-    for (imu, (nominal, out)) in nominal_mounts
+    for (imu, (reference, out)) in reference_mounts
         .iter()
         .zip(q_segment_sensor.iter_mut())
         .enumerate()
     {
-        *out = nominal * rotation_from_euler_zyx(angles(outputs, imu)?);
+        *out = reference * rotation_from_euler_zyx(angles(outputs, imu)?);
     }
     Ok(())
 }

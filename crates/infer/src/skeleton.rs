@@ -134,8 +134,8 @@ impl SkeletonLayout {
 }
 
 /// The nominal `q_segment_sensor` of each IMU the spec reads, in the spec's order
-/// (segment-major, the first `imus_per_segment` slots of each segment): the mounts that
-/// [`crate::segment_sensor_rotations`] composes with the hybrid's predicted displacements.
+/// (segment-major, the first `imus_per_segment` slots of each segment); checking the spec
+/// against the skeleton on the way.
 ///
 /// Fails when the skeleton's names differ from the spec's, or a segment has fewer IMU
 /// slots than the spec reads.

@@ -33,8 +33,8 @@ pub enum OrientationFeature {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum OutputKind {
-    /// The hybrid (paper, method 1): per IMU the displacement from the skeleton's nominal
-    /// mount, `q_segment_sensor_nominal⁻¹ · q_segment_sensor`, as Euler `[z, y, x]` rad.
+    /// The hybrid (paper, method 1): per IMU the displacement from its calibration value,
+    /// `q_segment_sensor_calibration⁻¹ · q_segment_sensor`, as Euler `[z, y, x]` rad.
     Displacement,
     /// End-to-end (paper, method 2): per joint `q_parent_child` as Euler `[z, y, x]` rad.
     Joints,

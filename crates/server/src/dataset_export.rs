@@ -30,7 +30,7 @@ use std::sync::atomic::AtomicBool;
 
 use mocap_infer::{
     DatasetError, DatasetWriter, FeatureSpec, MANIFEST_FILE, TrialInfo, displacement_label,
-    euler_zyx, nominal_mounts,
+    euler_zyx,
 };
 use mocap_kinematics::{Calibration, RotationChain, Skeleton};
 use nalgebra::UnitQuaternion;
@@ -293,8 +293,6 @@ struct Row<'a> {
 struct RowBuilder {
     features: FrameFeatures,
     chain: RotationChain,
-    /// Per spec IMU: the nominal mount labels are measured from.
-    nominal: Vec<UnitQuaternion<f64>>,
     calibration: Option<Calibration>,
     q_earth_sensor: Vec<Option<UnitQuaternion<f64>>>,
     labels: Vec<Option<UnitQuaternion<f64>>>,
@@ -307,10 +305,6 @@ struct RowBuilder {
 
 impl RowBuilder {
     fn new(spec: FeatureSpec, skeleton: &Skeleton) -> Result<Self, ExportError> {
-        let nominal = nominal_mounts(skeleton, &spec).map_err(|source| LearnedError::Skeleton {
-            skeleton: skeleton.name().to_owned(),
-            source,
-        })?;
         let outputs = |kind| spec.outputs(kind).len();
         let displacement = vec![0.0; outputs(mocap_infer::OutputKind::Displacement)];
         let joints = vec![0.0; outputs(mocap_infer::OutputKind::Joints)];
@@ -318,7 +312,6 @@ impl RowBuilder {
             zeros: vec![0.0; spec.channels_per_frame()],
             features: FrameFeatures::new(spec, skeleton)?,
             chain: RotationChain::new(skeleton.clone()),
-            nominal,
             calibration: None,
             q_earth_sensor: vec![None; skeleton.imu_count()],
             labels: vec![None; skeleton.imu_count()],
@@ -370,7 +363,9 @@ impl RowBuilder {
         // Invalid rows hold NaN labels, which the recorder stores as 0 and training skips.
         for (k, &imu) in self.features.spec_imus().iter().enumerate() {
             let label = self.labels[imu].filter(|_| labelled);
-            let angles = label.map_or([f64::NAN; 3], |q| displacement_label(&self.nominal[k], &q));
+            // Measured from the calibration value (see `estimator::Hybrid`).
+            let reference = &calibration.q_segment_sensor[imu];
+            let angles = label.map_or([f64::NAN; 3], |q| displacement_label(reference, &q));
             valid &= label.is_some();
             for (slot, angle) in self.displacement[3 * k..3 * k + 3].iter_mut().zip(angles) {
                 *slot = angle as f32;

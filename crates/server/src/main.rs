@@ -114,7 +114,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
 /// Structured logs on stderr (stdout carries the joint angles). `RUST_LOG` filters them
 /// (default: `info` for `run`, `warn` otherwise); `MOCAPD_LOG_FORMAT=json` for JSON lines.
 fn init_logging(service: bool) {
-    let default = if service { "info" } else { "warn" };
+    // tract warns about the ONNX opset at every model load: noise for a user.
+    let default = if service {
+        "info,tract_onnx=error,tract_hir=error,tract_core=error"
+    } else {
+        "warn,tract_onnx=error,tract_hir=error,tract_core=error"
+    };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
     let builder = tracing_subscriber::fmt()

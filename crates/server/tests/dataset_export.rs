@@ -216,12 +216,13 @@ fn export_writes_contiguous_rows_with_eq3_labels_from_fused_orientations() {
             );
             let displacement = &tensors["displacement"].values[39 * row..39 * row + 39];
             for (imu, triple) in displacement.chunks_exact(3).enumerate() {
-                let label =
-                    nominal[imu] * rotation_from_euler_zyx([0, 1, 2].map(|k| f64::from(triple[k])));
+                // Labels are measured from the calibration value (see `estimator::Hybrid`).
+                let label = calibration.q_segment_sensor[imu]
+                    * rotation_from_euler_zyx([0, 1, 2].map(|k| f64::from(triple[k])));
                 if imu == 0 {
                     assert!(
                         label.angle_to(&c_head) < 1e-6,
-                        "the head keeps its calibration"
+                        "the head keeps its calibration: a zero label"
                     );
                     continue;
                 }

@@ -5,36 +5,27 @@
 mod learned_support;
 
 use learned_support::{angle_deg, eq2, estimates, fixture, run, simulation};
+use mocap_infer::rotation_from_euler_zyx;
+use mocap_kinematics::{Calibration, Skeleton};
 use mocap_server::estimator::{EndToEnd, Hybrid};
 use mocap_sim::MotionKind;
 use nalgebra::UnitQuaternion;
 
-#[test]
-fn a_hybrid_predicting_zero_displacement_is_eq2_with_the_nominal_mounts() {
+/// Runs the hybrid fixture `model` over a loose arm-swing trial and checks every joint
+/// against Eq. 2 with the mounts `mounts(calibration)` implies.
+fn check_hybrid(model: &str, mounts: impl Fn(&Calibration, &Skeleton) -> Vec<UnitQuaternion<f64>>) {
     let sim = simulation(MotionKind::ArmSwings, 3, 4.0, 21, Vec::new());
-    let run = run(sim, |s| {
-        Box::new(Hybrid::load(fixture("zero_hybrid.onnx"), s).unwrap())
-    });
-    let nominal = run.skeleton.nominal_displacements();
-    let head = run.skeleton.imu_range(run.skeleton.root());
+    let run = run(sim, |s| Box::new(Hybrid::load(fixture(model), s).unwrap()));
     let calibrated = run.calibrated();
     assert!(
         calibrated.len() > 100,
         "{} calibrated frames",
         calibrated.len()
     );
-    let mut largest_from_baseline: f64 = 0.0;
     for (frame, calibration) in &calibrated {
         assert_eq!(frame.joints.estimator, "hybrid");
-        // Zero deltas: every sensor at its nominal mount, except the head's, which keeps
-        // its calibration value (the root of Eq. 3's labels).
-        let mut mounts = nominal.clone();
-        mounts[head.clone()].copy_from_slice(&calibration.q_segment_sensor[head.clone()]);
-        let reference = eq2(&run.skeleton, frame, &mounts);
-        let baseline = eq2(&run.skeleton, frame, &calibration.q_segment_sensor);
-        for ((joint, expected), baseline) in
-            frame.joints.joints.iter().zip(&reference).zip(&baseline)
-        {
+        let reference = eq2(&run.skeleton, frame, &mounts(calibration, &run.skeleton));
+        for (joint, expected) in frame.joints.joints.iter().zip(&reference) {
             assert!(
                 !joint.fallback,
                 "frame {} {}",
@@ -47,12 +38,37 @@ fn a_hybrid_predicting_zero_displacement_is_eq2_with_the_nominal_mounts() {
                 frame.joints.frame,
                 joint.name
             );
-            largest_from_baseline = largest_from_baseline.max(angle_deg(got, *baseline));
         }
     }
-    // The loose garment's calibration values are far from the nominal mounts, so this is
-    // not the baseline in disguise.
-    assert!(largest_from_baseline > 5.0, "{largest_from_baseline:.2}°");
+}
+
+#[test]
+fn a_hybrid_predicting_zero_displacement_is_the_baseline() {
+    // Displacements are predicted relative to the calibration values.
+    check_hybrid("zero_hybrid.onnx", |calibration, _| {
+        calibration.q_segment_sensor.clone()
+    });
+}
+
+#[test]
+fn a_hybrid_predicting_a_constant_tilt_turns_every_calibration_value_by_it() {
+    // TILT of make_learned_fixtures.py, Euler [z, y, x] in rad.
+    let tilt = rotation_from_euler_zyx([0.2f32, -0.1, 0.15].map(f64::from));
+    assert!(tilt.angle().to_degrees() > 10.0);
+    check_hybrid("tilt_hybrid.onnx", |calibration, skeleton| {
+        let head = skeleton.imu_range(skeleton.root());
+        // The head keeps its calibration value: the root of Eq. 3's labels.
+        (0..skeleton.imu_count())
+            .map(|imu| {
+                let value = calibration.q_segment_sensor[imu];
+                if head.contains(&imu) {
+                    value
+                } else {
+                    value * tilt
+                }
+            })
+            .collect()
+    });
 }
 
 #[test]

@@ -1,5 +1,5 @@
 //! `mocapd report` on a small benchmark made here: a few short simulated trials of a loose
-//! and a tight garment, the committed zero-output ONNX fixtures as the hybrid and
+//! and a tight garment, the committed constant-output ONNX fixtures as the hybrid and
 //! end-to-end models. Its numbers are checked against an independent Python computation on
 //! the dumped per-frame outputs (tests/python/report_check.py, to 1e-6), against `mocapd
 //! eval`'s code path, and its seen-test split against the one `mocapd dataset` writes.
@@ -124,7 +124,7 @@ fn fixture_set() -> &'static Fixture {
         write_benchmark(&loose, Looseness::Loose, &LOOSE);
         write_benchmark(&tight, Looseness::Tight, &TIGHT);
         std::fs::create_dir_all(&models).unwrap();
-        for name in ["zero_hybrid.onnx", "zero_e2e.onnx"] {
+        for name in ["tilt_hybrid.onnx", "zero_e2e.onnx"] {
             std::fs::copy(fixture(name), models.join(name)).unwrap();
         }
         std::fs::write(models.join("broken.onnx"), b"not a model").unwrap();

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use mocap_infer::{OutputKind, nominal_mounts, rotation_from_euler_zyx};
+use mocap_infer::{OutputKind, rotation_from_euler_zyx};
 use mocap_kinematics::{RotationChain, Skeleton};
 use nalgebra::UnitQuaternion;
 
@@ -13,10 +13,14 @@ use crate::estimator::{Estimator, EstimatorInput, JointEstimate};
 
 /// The hybrid estimator (paper, method 1).
 ///
-/// Per frame: the network's output for spec IMU `k` is its displacement from the nominal
-/// mount as Euler `[z, y, x]`, so `q_segment_sensor_k = nominal_k · R(output_k)`
-/// (`mocap_infer::displacement_label` inverted); Eq. 2 (`RotationChain::joint_rotations`)
-/// then gives the joints. The head's IMUs keep their calibration values: the paper's
+/// Per frame: the network's output for spec IMU `k` is how far its displacement has moved
+/// from its calibration value, as Euler `[z, y, x]`, so `q_segment_sensor_k =
+/// calibration_k · R(output_k)` (`mocap_infer::displacement_label` inverted); Eq. 2
+/// (`RotationChain::joint_rotations`) then gives the joints. Going beyond the paper, which
+/// predicts the displacement outright: measured from the calibration, the target is only
+/// what the garment did since the T-pose (pose-dependent slip, settling, drift, lag), and
+/// how this wearer happened to put the garment on — which calibration measures exactly —
+/// is not the network's to guess. A model that outputs zeros is the baseline. The head's IMUs keep their calibration values: the paper's
 /// labels assume the root sensor does not move and *define* its displacement as the
 /// calibration value, which the running service knows exactly. IMUs the model does not
 /// read (the second IMU of a 1-IMU model on a 2-IMU garment) get weight 0 in the chain.
@@ -24,8 +28,6 @@ use crate::estimator::{Estimator, EstimatorInput, JointEstimate};
 pub struct Hybrid {
     core: LearnedCore,
     chain: RotationChain,
-    /// Per spec IMU: the nominal mount.
-    nominal: Vec<UnitQuaternion<f64>>,
     root: usize,
     q_earth_sensor: Vec<Option<UnitQuaternion<f64>>>,
     q_segment_sensor: Vec<UnitQuaternion<f64>>,
@@ -39,12 +41,6 @@ impl Hybrid {
     /// match the features the pipeline produces for it.
     pub fn load(path: impl AsRef<Path>, skeleton: &Skeleton) -> Result<Self, LearnedError> {
         let core = LearnedCore::load(path.as_ref(), skeleton, OutputKind::Displacement)?;
-        let nominal = nominal_mounts(skeleton, core.features.spec()).map_err(|source| {
-            LearnedError::Skeleton {
-                skeleton: skeleton.name().to_owned(),
-                source,
-            }
-        })?;
         let mut chain = RotationChain::new(skeleton.clone());
         for imu in 0..skeleton.imu_count() {
             if !core.features.spec_imus().contains(&imu) {
@@ -56,7 +52,6 @@ impl Hybrid {
         Ok(Self {
             core,
             chain,
-            nominal,
             root: skeleton.root(),
             q_earth_sensor: vec![None; skeleton.imu_count()],
             q_segment_sensor: vec![UnitQuaternion::identity(); skeleton.imu_count()],
@@ -96,7 +91,7 @@ impl Estimator for Hybrid {
             }
             match finite_triple(&self.core.outputs, k) {
                 Some(zyx) => {
-                    self.q_segment_sensor[imu] = self.nominal[k] * rotation_from_euler_zyx(zyx)
+                    self.q_segment_sensor[imu] = calibration[imu] * rotation_from_euler_zyx(zyx)
                 }
                 None => self.unusable[segment] = true,
             }
