@@ -58,7 +58,9 @@ def write_model_card(path: str | Path, *, name: str, summary: dict) -> Path:
         "## Network and training",
         "",
         f"- {config['layers']} dense layers × {config['width']} units, ReLU, Xavier-normal init",
-        f"- Adam (lr {config['learning_rate']}), batch {config['batch_size']}, wrapped MAE (Eq. 4)",
+        f"- Adam (lr {config['learning_rate']}), batch {config['batch_size']}, wrapped MAE (Eq. 4)"
+        + (f"; AdamW weight decay {config['weight_decay']}" if config.get("weight_decay") else "")
+        + (f"; input noise {config['input_noise']} channel std" if config.get("input_noise") else ""),
         f"- early stopping on validation MAE, patience {config['patience']}: best epoch "
         f"{summary['best_epoch']} of {summary['epochs_run']} run"
         + (" (interrupted by the user)" if summary["interrupted"] else ""),

@@ -23,6 +23,8 @@ class FitConfig:
     min_delta: float = 1e-5  # rad: an improvement smaller than this does not count
     batch_size: int = 256  # samples
     learning_rate: float = 1e-3  # Adam step size
+    weight_decay: float = 0.0  # decoupled weight decay (AdamW), per step as a fraction of lr
+    input_noise: float = 0.0  # std of Gaussian noise added to training inputs, in channel stds
     seed: int = 0
     progress: bool = True  # tqdm bar per epoch and a line per epoch
 
@@ -32,6 +34,9 @@ class FitConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate must be positive, got {self.learning_rate}")
+        for name in ("weight_decay", "input_noise"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be zero or positive, got {getattr(self, name)}")
 
 
 @dataclass
@@ -81,7 +86,11 @@ def fit(train: WindowedSplit, val: WindowedSplit, config: FitConfig, on_epoch=No
         train.frames.shape[1] * window, train.targets.shape[1], config.layers, config.width
     )
     model = Normalised(network, np.tile(mean, window), np.tile(std, window))
-    optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    # AdamW with weight_decay 0 is Adam.
+    optimiser = torch.optim.AdamW(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    # Noise in raw units: input_noise channel standard deviations, for every frame of the window.
+    noise_std = torch.from_numpy(np.tile(std, window).astype(np.float32)) * config.input_noise
+    noise = torch.Generator().manual_seed(config.seed)
 
     best = (math.inf, 0, copy.deepcopy(model.state_dict()))
     history: list[dict] = []
@@ -99,6 +108,8 @@ def fit(train: WindowedSplit, val: WindowedSplit, config: FitConfig, on_epoch=No
             for start in bar:
                 rows = order[start : start + config.batch_size]
                 x = torch.from_numpy(train.inputs(rows))
+                if config.input_noise > 0:
+                    x = x + torch.randn(x.shape, generator=noise) * noise_std
                 y = torch.from_numpy(train.outputs(rows))
                 loss = wrapped_mae(model(x), y)
                 optimiser.zero_grad()

@@ -80,6 +80,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--patience", type=int, default=10, help="early-stopping patience in epochs (default 10)")
     parser.add_argument("--batch-size", type=int, default=256, help="samples per step (default 256)")
     parser.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
+    parser.add_argument("--weight-decay", type=float, default=0.0, help="AdamW decoupled weight decay (default 0: Adam)")
+    parser.add_argument("--input-noise", type=float, default=0.0, help="Gaussian noise on training inputs, in channel standard deviations (default 0)")
     parser.add_argument("--seed", type=int, default=0, help="seed for initialisation and shuffling (default 0)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar or epoch lines")
     return parser.parse_args(argv)
@@ -97,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
             patience=args.patience,
             batch_size=args.batch_size,
             learning_rate=args.lr,
+            weight_decay=args.weight_decay,
+            input_noise=args.input_noise,
             seed=args.seed,
             progress=not args.quiet,
         )

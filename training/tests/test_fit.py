@@ -87,3 +87,19 @@ def test_settings_are_validated():
         FitConfig(patience=0)
     with pytest.raises(ValueError, match="learning_rate"):
         FitConfig(learning_rate=0.0)
+    with pytest.raises(ValueError, match="weight_decay"):
+        FitConfig(weight_decay=-1e-4)
+    with pytest.raises(ValueError, match="input_noise"):
+        FitConfig(input_noise=float("nan"))
+
+
+def test_regularisation_is_repeatable_and_changes_the_fit(learnable):
+    train, val, test = splits(learnable, window=3)
+    config = FitConfig(epochs=3, patience=3, weight_decay=1e-2, input_noise=0.2, **QUICK)
+    first, second = fit(train, val, config), fit(train, val, config)
+    for a, b in zip(first.model.state_dict().values(), second.model.state_dict().values()):
+        assert torch.equal(a, b)
+    plain = fit(train, val, FitConfig(epochs=3, patience=3, **QUICK))
+    assert not torch.equal(first.model.network.net[0].weight, plain.model.network.net[0].weight)
+    # Mild regularisation still learns the mapping.
+    assert evaluate(first.model, test)["mae_deg"] < 0.8 * mean_baseline_mae_deg(train, test)
