@@ -4,8 +4,7 @@
 
 mod learned_support;
 
-use learned_support::{angle_deg, eq2, estimates, fixture, run, simulation};
-use mocap_infer::rotation_from_euler_zyx;
+use learned_support::{angle_deg, eq2, estimates, fixture, run, simulation, tilted_mounts};
 use mocap_kinematics::{Calibration, Skeleton};
 use mocap_server::estimator::{EndToEnd, Hybrid};
 use mocap_sim::MotionKind;
@@ -52,22 +51,16 @@ fn a_hybrid_predicting_zero_displacement_is_the_baseline() {
 
 #[test]
 fn a_hybrid_predicting_a_constant_tilt_turns_every_calibration_value_by_it() {
-    // TILT of make_learned_fixtures.py, Euler [z, y, x] in rad.
-    let tilt = rotation_from_euler_zyx([0.2f32, -0.1, 0.15].map(f64::from));
-    assert!(tilt.angle().to_degrees() > 10.0);
     check_hybrid("tilt_hybrid.onnx", |calibration, skeleton| {
-        let head = skeleton.imu_range(skeleton.root());
-        // The head keeps its calibration value: the root of Eq. 3's labels.
-        (0..skeleton.imu_count())
-            .map(|imu| {
-                let value = calibration.q_segment_sensor[imu];
-                if head.contains(&imu) {
-                    value
-                } else {
-                    value * tilt
-                }
-            })
-            .collect()
+        let mounts = tilted_mounts(skeleton, calibration);
+        // Far enough from the baseline's mounts that the test tells them apart.
+        assert!(
+            mounts[5]
+                .angle_to(&calibration.q_segment_sensor[5])
+                .to_degrees()
+                > 10.0
+        );
+        mounts
     });
 }
 

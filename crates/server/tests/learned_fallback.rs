@@ -4,8 +4,7 @@
 
 mod learned_support;
 
-use learned_support::{angle_deg, eq2, estimates, fixture, run, simulation};
-use mocap_infer::rotation_from_euler_zyx;
+use learned_support::{angle_deg, eq2, estimates, fixture, run, simulation, tilted_mounts};
 use mocap_kinematics::{CalibrationSettings, Skeleton, calibrate};
 use mocap_server::estimator::{EndToEnd, Estimator, EstimatorInput, Hybrid, JointEstimate};
 use mocap_server::pipeline::{RawChannels, SensorSnapshot};
@@ -90,14 +89,11 @@ fn the_hybrid_falls_back_only_where_eq2_reads_the_silent_sensor() {
     let run = run(sim, |s| {
         Box::new(Hybrid::load(fixture("tilt_hybrid.onnx"), s).unwrap())
     });
-    // TILT of make_learned_fixtures.py: the model is then distinguishable from the baseline.
-    let tilt = rotation_from_euler_zyx([0.2f32, -0.1, 0.15].map(f64::from));
     let skeleton = &run.skeleton;
     let hand = skeleton
         .imu_index(skeleton.segment_index("left_hand").unwrap(), 0)
         .unwrap();
     let wrist = skeleton.joint_index("left_wrist").unwrap();
-    let head = skeleton.imu_range(skeleton.root());
     let calibrated = run.calibrated();
     let missing: Vec<bool> = calibrated
         .iter()
@@ -106,18 +102,7 @@ fn the_hybrid_falls_back_only_where_eq2_reads_the_silent_sensor() {
     let expected = expected_fallback(&missing);
     assert!(expected.iter().any(|&f| f));
     for ((frame, calibration), &fallback) in calibrated.iter().zip(&expected) {
-        // The model: each calibration value turned by TILT (the head's kept).
-        let mounts: Vec<_> = (0..skeleton.imu_count())
-            .map(|imu| {
-                let value = calibration.q_segment_sensor[imu];
-                if head.contains(&imu) {
-                    value
-                } else {
-                    value * tilt
-                }
-            })
-            .collect();
-        let model = eq2(skeleton, frame, &mounts);
+        let model = eq2(skeleton, frame, &tilted_mounts(skeleton, calibration));
         let baseline = eq2(skeleton, frame, &calibration.q_segment_sensor);
         for (index, (joint, q)) in frame.joints.joints.iter().zip(estimates(frame)).enumerate() {
             let falls_back = index == wrist && fallback;

@@ -97,6 +97,24 @@ pub fn baseline(skeleton: &Skeleton) -> Box<dyn Estimator> {
     Box::new(Baseline::new(skeleton.clone()))
 }
 
+/// The mounts `tilt_hybrid.onnx` implies: every calibration value turned by its constant
+/// output (TILT of make_learned_fixtures.py, Euler [z, y, x] rad), the head's kept (the
+/// root of Eq. 3's labels).
+pub fn tilted_mounts(skeleton: &Skeleton, calibration: &Calibration) -> Vec<UnitQuaternion<f64>> {
+    let tilt = mocap_infer::rotation_from_euler_zyx([0.2f32, -0.1, 0.15].map(f64::from));
+    let head = skeleton.imu_range(skeleton.root());
+    (0..skeleton.imu_count())
+        .map(|imu| {
+            let value = calibration.q_segment_sensor[imu];
+            if head.contains(&imu) {
+                value
+            } else {
+                value * tilt
+            }
+        })
+        .collect()
+}
+
 /// Eq. 2 over one frame's fused orientations with the given displacements: an independent
 /// reference for what an estimator should have output.
 pub fn eq2(
