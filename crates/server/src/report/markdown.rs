@@ -58,18 +58,34 @@ pub fn images(figures: &[Figure], img: &Path, prefix: &str) -> String {
 
 /// The provenance line every table and figure carries.
 pub fn source(data: &ReportData, bench: usize) -> String {
-    let b = &data.benches[bench].bench;
-    let seeds = match &b.manifest {
-        Some(m) => format!(
-            "benchmark seed {}, population seed {}",
-            m.seed, m.population_seed
-        ),
-        None => "benchmark without manifest.json".into(),
+    provenance(data, &[bench])
+}
+
+/// One provenance line naming the benchmarks `benches`, each with its seeds.
+fn provenance(data: &ReportData, benches: &[usize]) -> String {
+    let named: Vec<String> = benches
+        .iter()
+        .map(|&index| {
+            let b = &data.benches[index].bench;
+            let seeds = match &b.manifest {
+                Some(m) => format!(
+                    "benchmark seed {}, population seed {}",
+                    m.seed, m.population_seed
+                ),
+                None => "benchmark without manifest.json".into(),
+            };
+            format!("`{}` ({seeds})", b.dir.display())
+        })
+        .collect();
+    let noun = if benches.len() == 1 {
+        "benchmark"
+    } else {
+        "benchmarks"
     };
     format!(
-        "*Produced by* `{}` · benchmark `{}` ({seeds}; every trial's seed in the appendix) · split seed {}\n\n",
+        "*Produced by* `{}` · {noun} {}; every trial's seed in the appendix · split seed {}\n\n",
         data.command,
-        b.dir.display(),
+        named.join(", "),
         data.split_seed
     )
 }
@@ -250,9 +266,8 @@ fn fig9_section(data: &ReportData, figures: &[Figure], img: &Path) -> String {
 
 fn presets_section(data: &ReportData) -> String {
     let mut out = String::from("## Garment presets, IMUs per segment, IR\n\n");
-    for b in 0..data.benches.len() {
-        out += &source(data, b);
-    }
+    let all: Vec<usize> = (0..data.benches.len()).collect();
+    out += &provenance(data, &all);
     out += "RMSE over all joint angles, seen / unseen. The baseline reads no IR, so its figures do not change with the IR setting. The learned models are chosen by their metadata (see Provenance).\n\n";
     out += "| garment | benchmark | baseline | hybrid | end-to-end | models |\n|---|---|---|---|---|---|\n";
     let mut notes = Notes::default();
