@@ -84,8 +84,11 @@ def test_sigint_stops_training_and_exports_the_best_model(small, tmp_path):
     out = tmp_path / "interrupted.onnx"
     command = [sys.executable, "-m", "training.train", "--data", str(small), "--output", "e2e",
                "--out", str(out), "--layers", "1", "--width", "8", "--epochs", "100000", "--patience", "100000"]
+    # A shell that starts jobs in the background (`cmd &`) ignores SIGINT in them, and
+    # Python then leaves it ignored: give the trainer the default disposition a terminal has.
     process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                               env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         for line in process.stdout:
             if line.startswith("epoch   2:"):
