@@ -5,8 +5,8 @@
 #   ./scripts/reproduce-report.sh [WORK_DIR]      # WORK_DIR default: bench-data/ (~9 GB)
 #
 # About 1.5 h on 2 cores (simulation ~3 min per benchmark, ~5 min per pair of models, the
-# report a few minutes). Every step is skipped when its output exists, so an interrupted run picks
-# up where it stopped; delete a step's output to redo it. Seeds are fixed: the same commands
+# report a few minutes). Finished trials and models are kept, so an interrupted run picks
+# up where it stopped; delete a model to retrain it. Seeds are fixed: the same commands
 # give the same benchmarks, datasets and split; training is seeded (seed 0) and
 # deterministic on one machine.
 set -euo pipefail
@@ -22,11 +22,13 @@ PY=.venv/bin/python
 
 # One benchmark per garment, all from benchmark seed 1: the same subjects, motions and
 # trial seeds in each, so the rows of the preset table differ only in the garment.
+# `simulate --benchmark` keeps the trials already complete (a finished benchmark takes a
+# second); the export is redone (~20 s), so an interrupted one never survives.
 benchmark() { # NAME ARGS...
     local name=$1
     shift
-    [ -f "$WORK/$name/manifest.json" ] && [ -f "$WORK/ds_$name/manifest.json" ] && return
     "$MOCAPD" simulate --benchmark "$WORK/$name" --seed 1 "$@"
+    rm -rf "$WORK/ds_$name"
     "$MOCAPD" dataset "$WORK/$name" --out "$WORK/ds_$name" --split-seed 0
 }
 benchmark loose1 --looseness loose
