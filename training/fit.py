@@ -23,7 +23,7 @@ class FitConfig:
     min_delta: float = 1e-5  # rad: an improvement smaller than this does not count
     batch_size: int = 256  # samples
     learning_rate: float = 1e-3  # Adam step size
-    weight_decay: float = 0.0  # decoupled weight decay (AdamW), per step as a fraction of lr
+    weight_decay: float = 0.0  # AdamW's decoupled weight-decay coefficient (0: plain Adam)
     input_noise: float = 0.0  # std of Gaussian noise added to training inputs, in channel stds
     seed: int = 0
     progress: bool = True  # tqdm bar per epoch and a line per epoch

@@ -20,9 +20,10 @@ use crate::estimator::{Estimator, EstimatorInput, JointEstimate};
 /// predicts the displacement outright: measured from the calibration, the target is only
 /// what the garment did since the T-pose (pose-dependent slip, settling, drift, lag), and
 /// how this wearer happened to put the garment on — which calibration measures exactly —
-/// is not the network's to guess. A model that outputs zeros is the baseline. The head's IMUs keep their calibration values: the paper's
-/// labels assume the root sensor does not move and *define* its displacement as the
-/// calibration value, which the running service knows exactly. IMUs the model does not
+/// is not the network's to guess. A model that outputs zeros is the baseline. The head's
+/// IMUs keep their calibration values: the paper's labels assume the root sensor does not
+/// move and *define* its displacement as the calibration value, which the running service
+/// knows exactly. IMUs the model does not
 /// read (the second IMU of a 1-IMU model on a 2-IMU garment) get weight 0 in the chain.
 /// Missing sensors and non-finite outputs fall back to the baseline as the module says.
 pub struct Hybrid {
