@@ -23,9 +23,8 @@ use crate::estimator::{Estimator, EstimatorInput, JointEstimate};
 /// is not the network's to guess. A model that outputs zeros is the baseline. The head's
 /// IMUs keep their calibration values: the paper's labels assume the root sensor does not
 /// move and *define* its displacement as the calibration value, which the running service
-/// knows exactly. IMUs the model does not
-/// read (the second IMU of a 1-IMU model on a 2-IMU garment) get weight 0 in the chain.
-/// Missing sensors and non-finite outputs fall back to the baseline as the module says.
+/// knows exactly. IMUs the model does not read (the second IMU of a 1-IMU model on a
+/// 2-IMU garment) get weight 0 in the chain. Missing sensors and non-finite outputs fall back to the baseline as the module says.
 pub struct Hybrid {
     core: LearnedCore,
     chain: RotationChain,
