@@ -2,9 +2,10 @@
 //! count what the garment sent (malformed datagrams by reason among them), status,
 //! recalibration on request, and recording started and stopped over HTTP.
 
+mod service_support;
+
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream, UdpSocket};
-use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
@@ -58,16 +59,7 @@ fn the_api_reports_controls_and_records() {
     .unwrap();
     let garment = service.garment_socket().local_addr;
     let http = service.http_addr().expect("the API is enabled");
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    let done = Arc::new(tokio::sync::Notify::new());
-    let handle = {
-        let done = done.clone();
-        runtime.spawn(service.run(async move { done.notified().await }))
-    };
+    let running = service_support::Running::start(service);
 
     let (code, body) = request(http, "GET", "/health", "");
     assert_eq!(code, 200);
@@ -151,7 +143,6 @@ fn the_api_reports_controls_and_records() {
     assert!(reader.message_count(topic::POSE_JOINTS.name) > 100);
     assert!(reader.metadata(topic::metadata::CONFIG).is_some());
 
-    done.notify_one();
-    runtime.block_on(handle).unwrap().unwrap();
+    running.stop();
     let _ = std::fs::remove_file(&record);
 }

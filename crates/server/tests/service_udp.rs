@@ -5,6 +5,8 @@
 //! fault (loss, duplicates, reordering, a silent node, a clock jump, a flood of malformed
 //! datagrams) is survived and counted.
 
+mod service_support;
+
 use std::collections::HashMap;
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
@@ -49,16 +51,7 @@ fn live(name: &str, mut spec: TrialSpec, seconds: f64, malformed_flood: bool) ->
     )
     .unwrap();
     let target = service.garment_socket().local_addr;
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    let done = Arc::new(tokio::sync::Notify::new());
-    let handle = {
-        let done = done.clone();
-        runtime.spawn(service.run(async move { done.notified().await }))
-    };
+    let running = service_support::Running::start(service);
     spec.epoch_ns = live_epoch_ns() + 1_000_000_000;
     let subject = spec.subject.clone();
     let motion = MotionKind::ArmSwings.build(&subject, seconds, 13, spec.seed);
@@ -96,8 +89,7 @@ fn live(name: &str, mut spec: TrialSpec, seconds: f64, malformed_flood: bool) ->
     std::thread::sleep(Duration::from_millis(300));
     stop.store(true, Ordering::Relaxed);
     let junk = flood.map(|f| f.join().unwrap());
-    done.notify_one();
-    let summary = runtime.block_on(handle).unwrap().unwrap();
+    let summary = running.stop();
     if let Some(junk) = junk {
         assert!(junk > 100);
         assert_eq!(
