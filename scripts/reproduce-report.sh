@@ -50,6 +50,11 @@ train() { # KIND DATASET NAME ARGS...
     grep -E "^validation" "$WORK/train_${name//\//_}.log" | sed "s|^|$name |"
 }
 train e2e ds_mixed e2e_default_13 --form gated --epochs 12 --patience 3 --input-noise 0.3 --weight-decay 1e-3
+# Its gate floor, chosen on the validation trials of every garment so that the model is at
+# or below the rotation chain on each (the rule: mocap_lab::gate_floor), written into the
+# model with the sweep. Rerunning it gives the same floor: the sweep replaces the old one.
+"$MOCAPD" gate-floor --model models/e2e_default_13.onnx --out models/e2e_default_13.onnx \
+    --benchmark "$WORK/loose" --benchmark "$WORK/tight" --benchmark "$WORK/extreme"
 # The hybrid: its output is already a correction (a zero displacement is the baseline).
 train hybrid ds_mixed hybrid_default_13 --epochs 12 --patience 3 --input-noise 0.3 --weight-decay 1e-3
 "$MOCAPD" report --benchmark "$WORK/loose" --out docs --models models \

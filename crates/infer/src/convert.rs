@@ -74,15 +74,26 @@ pub fn parent_child_rotations(
 
 /// A residual joints model's answer for one joint (beyond the paper): the baseline's
 /// rotation turned by the predicted correction, `q_parent_child = q_baseline · exp(g · r)`,
-/// `r` a rotation vector (rad) in the child's frame and `g = σ(gate_logit)` (1 without a
-/// gate). A zero `r`, or a gate at σ → 0, gives the baseline exactly.
+/// `r` a rotation vector (rad) in the child's frame and `g` the gain ([`gate_gain`]; 1
+/// without a gate). A zero `r`, or a gain of 0, gives the baseline exactly.
 pub fn residual_rotation(
     q_baseline: &UnitQuaternion<f64>,
     r: [f64; 3],
-    gate_logit: Option<f64>,
+    gain: f64,
 ) -> UnitQuaternion<f64> {
-    let gain = gate_logit.map_or(1.0, sigmoid);
     q_baseline * UnitQuaternion::from_scaled_axis(Vector3::from(r) * gain)
+}
+
+/// How much of its correction a residual model applies to a joint: `σ(logit)` lifted off a
+/// floor `f` chosen on validation trials, `max(0, (σ(logit) − f) / (1 − f))`, so that a
+/// joint whose confidence is at or below the floor is the baseline exactly and a fully
+/// open gate is still the whole correction; 1 without a gate.
+pub fn gate_gain(gate_logit: Option<f64>, floor: f64) -> f64 {
+    match gate_logit {
+        None => 1.0,
+        Some(logit) if floor <= 0.0 => sigmoid(logit),
+        Some(logit) => ((sigmoid(logit) - floor) / (1.0 - floor)).max(0.0),
+    }
 }
 
 /// The logistic function `1 / (1 + e^(−x))`, exactly 0 and 1 far out.
@@ -165,24 +176,41 @@ mod tests {
     fn a_residual_turns_the_baseline_in_the_child_frame_scaled_by_the_gate() {
         let baseline = rotation_from_euler_zyx([0.4, -0.2, 1.1]);
         // Zero correction, or a closed gate: the baseline, bit for bit.
-        assert_eq!(residual_rotation(&baseline, [0.0; 3], None), baseline);
-        let closed = residual_rotation(&baseline, [0.3, -0.2, 0.5], Some(-1e4));
+        let ungated = gate_gain(None, 0.0);
+        assert_eq!(residual_rotation(&baseline, [0.0; 3], ungated), baseline);
+        let closed = residual_rotation(&baseline, [0.3, -0.2, 0.5], gate_gain(Some(-1e4), 0.0));
         assert_eq!(closed, baseline);
         // A quarter turn about the child's x axis, by hand; half of it at logit 0.
         let r = [FRAC_PI_2, 0.0, 0.0];
         let by_hand = baseline * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), FRAC_PI_2);
         assert_relative_eq!(
-            residual_rotation(&baseline, r, None).angle_to(&by_hand),
+            residual_rotation(&baseline, r, ungated).angle_to(&by_hand),
             0.0,
             epsilon = 1e-12
         );
         let half = baseline * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), FRAC_PI_2 / 2.0);
         assert_relative_eq!(
-            residual_rotation(&baseline, r, Some(0.0)).angle_to(&half),
+            residual_rotation(&baseline, r, gate_gain(Some(0.0), 0.0)).angle_to(&half),
             0.0,
             epsilon = 1e-12
         );
         assert_eq!((sigmoid(-1e4), sigmoid(0.0), sigmoid(1e4)), (0.0, 0.5, 1.0));
+    }
+
+    #[test]
+    fn a_gate_floor_leaves_unsure_joints_at_the_baseline_and_open_gates_whole() {
+        // σ(0) = 0.5: at a floor of 0.5 the joint is the baseline, below it too.
+        assert_eq!(gate_gain(Some(0.0), 0.5), 0.0);
+        assert_eq!(gate_gain(Some(-2.0), 0.5), 0.0);
+        // σ(ln 3) = 0.75: halfway from a floor of 0.5 to a fully open gate.
+        assert_relative_eq!(gate_gain(Some(3f64.ln()), 0.5), 0.5, epsilon = 1e-12);
+        assert_eq!(gate_gain(Some(1e4), 0.5), 1.0);
+        // The gain grows with the confidence, continuously.
+        let gains: Vec<f64> = (-40..=40)
+            .map(|i| gate_gain(Some(f64::from(i) / 8.0), 0.3))
+            .collect();
+        assert!(gains.windows(2).all(|w| w[0] <= w[1]));
+        assert!(gains.windows(2).all(|w| w[1] - w[0] < 0.05));
     }
 
     #[test]

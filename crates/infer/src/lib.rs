@@ -54,15 +54,15 @@ mod window;
 
 pub use assemble::ImuReading;
 pub use convert::{
-    EULER_CONVENTION, displacement_label, euler_zyx, parent_child_rotations, residual_rotation,
-    rotation_from_euler_zyx, segment_sensor_rotations, sigmoid,
+    EULER_CONVENTION, displacement_label, euler_zyx, gate_gain, parent_child_rotations,
+    residual_rotation, rotation_from_euler_zyx, segment_sensor_rotations, sigmoid,
 };
 pub use dataset::{
     DATASET_FORMAT_VERSION, DatasetError, DatasetWriter, LIFTED_TRIAL_KEYS, MANIFEST_FILE, Split,
     TrialInfo, TrialRecorder, TrialRow, assign_seen_splits, default_category,
 };
 pub use error::{ConvertError, FeatureError, ModelError, SpecError};
-pub use model::{ModelIo, ModelMetadata, ModelOutputs, OnnxModel, keys, names};
+pub use model::{ModelIo, ModelMetadata, ModelOutputs, OnnxModel, keys, names, with_metadata};
 pub use skeleton::{SkeletonLayout, nominal_mounts};
 pub use spec::{FeatureParams, FeatureSpec, OrientationFeature, OutputKind, SPEC_VERSION};
 pub use window::ContextWindow;

@@ -26,6 +26,10 @@ pub mod keys {
     pub const OUTPUT_KIND: &str = "mocap.output_kind";
     /// `joint_logit` when the graph has the per-joint confidence output `gate`.
     pub const GATE: &str = "mocap.io.gate";
+    /// The gate floor (decimal in [0, 1), with a gate only; absent: 0): below it a joint's
+    /// correction is left out (`crate::gate_gain`). Chosen on validation trials after
+    /// training (`training/choose_gate_floor.py`), never on a test split.
+    pub const GATE_FLOOR: &str = "mocap.io.gate_floor";
     /// `q_parent_child_wxyz` when the graph takes the baseline's joint rotations as input
     /// `baseline`.
     pub const BASELINE_INPUT: &str = "mocap.io.baseline_input";
@@ -45,6 +49,52 @@ pub mod keys {
 }
 
 const TRACT_PREFIX: &str = "onnx.metadata_props.";
+
+/// The ONNX model `model` with its `metadata_props` entries `entries` set (replaced where
+/// the key exists, appended where not): how a choice made after training (the gate floor)
+/// is written into the model that ships. Only the top-level `metadata_props` fields are
+/// decoded; every other field is copied byte for byte, so nothing tract's ONNX schema does
+/// not know (PyTorch's per-node annotations) is lost.
+pub fn with_metadata(model: &[u8], entries: &[(&str, &str)]) -> Result<Vec<u8>, ModelError> {
+    use prost::Message;
+    use prost::encoding::{DecodeContext, WireType, decode_key, encode_key, skip_field};
+    use tract_onnx::pb::StringStringEntryProto;
+    /// `ModelProto.metadata_props`.
+    const METADATA_PROPS: u32 = 14;
+    let bad = |e: prost::DecodeError| ModelError::Tract {
+        stage: "decode",
+        message: e.to_string(),
+    };
+    let mut rest = model;
+    let mut kept = Vec::with_capacity(model.len() + 256);
+    let mut props = Vec::new();
+    while !rest.is_empty() {
+        let field = rest;
+        let (tag, wire) = decode_key(&mut rest).map_err(bad)?;
+        if tag == METADATA_PROPS && wire == WireType::LengthDelimited {
+            props.push(StringStringEntryProto::decode_length_delimited(&mut rest).map_err(bad)?);
+        } else {
+            skip_field(wire, tag, &mut rest, DecodeContext::default()).map_err(bad)?;
+            kept.extend_from_slice(&field[..field.len() - rest.len()]);
+        }
+    }
+    for &(key, value) in entries {
+        match props.iter_mut().find(|p| p.key == key) {
+            Some(entry) => entry.value = value.to_owned(),
+            None => props.push(StringStringEntryProto {
+                key: key.to_owned(),
+                value: value.to_owned(),
+            }),
+        }
+    }
+    for entry in &props {
+        encode_key(METADATA_PROPS, WireType::LengthDelimited, &mut kept);
+        entry
+            .encode_length_delimited(&mut kept)
+            .expect("a Vec grows as needed");
+    }
+    Ok(kept)
+}
 
 /// The graph's input and output names that `training/export.py` writes.
 pub mod names {
@@ -74,13 +124,15 @@ pub mod names {
 /// with `r` its output (a rotation vector per joint, rad, in the child's frame) and `g` 1
 /// or, with a gate, `σ(logit)` per joint; it may read the baseline's joint rotations; and
 /// it may carry a recurrent state from frame to frame.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct ModelIo {
     /// The main output is a rotation vector per joint applied to the baseline
     /// (`joint_residual`), not the joint rotations (`joints`). Joints models only.
     pub residual: bool,
     /// A second output `gate`: one logit per joint, `g = σ(logit)`. Residual models only.
     pub gate: bool,
+    /// The gate floor ([`keys::GATE_FLOOR`]): the gain is `crate::gate_gain(logit, floor)`.
+    pub gate_floor: f64,
     /// An input `baseline`: the baseline's `q_parent_child` per joint, `[w, x, y, z]`, w ≥ 0.
     pub baseline_input: bool,
     /// Length of the recurrent state (input `state`, output `state_next`); 0: stateless.
@@ -166,6 +218,16 @@ impl ModelMetadata {
             let reason = "a gate needs output kind joint_residual".into();
             return Err(bad(keys::GATE, names::JOINT_LOGIT, reason));
         }
+        let gate_floor = match properties.get(keys::GATE_FLOOR) {
+            None => 0.0,
+            Some(text) => match text.parse::<f64>() {
+                Ok(floor) if gate && (0.0..1.0).contains(&floor) => floor,
+                Ok(_) if !gate => {
+                    return Err(bad(keys::GATE_FLOOR, text, "a floor needs a gate".into()));
+                }
+                _ => return Err(bad(keys::GATE_FLOOR, text, "not a number in [0, 1)".into())),
+            },
+        };
         let baseline_input = flag(keys::BASELINE_INPUT, names::Q_PARENT_CHILD_WXYZ)?;
         let state_len = match properties.get(keys::STATE_LEN) {
             None => 0,
@@ -184,6 +246,7 @@ impl ModelMetadata {
             io: ModelIo {
                 residual,
                 gate,
+                gate_floor,
                 baseline_input,
                 state_len,
             },
@@ -575,5 +638,68 @@ mod tests {
         // The second frame's values were used, not the first's.
         assert_ne!(first, second);
         assert_eq!(model.run(&vec![0.5; spec.input_len()]).unwrap(), first);
+    }
+
+    const SHIPPED_GATED: &str = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/e2e_default_13.onnx"
+    );
+
+    #[test]
+    fn rewriting_the_metadata_keeps_every_other_byte_and_the_answers() {
+        let original = std::fs::read(SHIPPED_GATED).unwrap();
+        // Rewriting nothing changes nothing: no field of the exporter's is dropped.
+        assert_eq!(with_metadata(&original, &[]).unwrap(), original);
+
+        let floored =
+            with_metadata(&original, &[(keys::GATE_FLOOR, "0.25"), ("x.new", "1")]).unwrap();
+        let metadata = OnnxModel::metadata_from_bytes(&floored).unwrap();
+        assert_eq!(metadata.io.gate_floor, 0.25);
+        assert_eq!(metadata.properties["x.new"], "1");
+        let replaced = with_metadata(&floored, &[(keys::GATE_FLOOR, "0.5")]).unwrap();
+        let metadata = OnnxModel::metadata_from_bytes(&replaced).unwrap();
+        assert_eq!(metadata.io.gate_floor, 0.5);
+        let before = OnnxModel::metadata_from_bytes(&original).unwrap();
+        assert_eq!(metadata.properties.len(), before.properties.len() + 2);
+
+        // The graph is the same graph: the same answers, bit for bit.
+        let spec = before.spec.clone();
+        let joints = spec.skeleton().joints().len();
+        let features: Vec<f32> = (0..spec.input_len())
+            .map(|i| (i as f32 * 0.37).sin())
+            .collect();
+        let baseline: Vec<f32> = (0..joints).flat_map(|_| [1.0, 0.0, 0.0, 0.0]).collect();
+        let mut answers = Vec::new();
+        for bytes in [&original, &replaced] {
+            let mut model = OnnxModel::from_bytes(bytes, &spec, OutputKind::Joints).unwrap();
+            let out = model.run_with(&features, Some(&baseline)).unwrap();
+            answers.push((out.values.to_vec(), out.gate.unwrap().to_vec()));
+        }
+        assert_eq!(answers[0], answers[1]);
+    }
+
+    #[test]
+    fn a_gate_floor_out_of_range_or_without_a_gate_is_refused() {
+        let gated = std::fs::read(SHIPPED_GATED).unwrap();
+        for bad in ["1", "-0.1", "NaN", "half"] {
+            let bytes = with_metadata(&gated, &[(keys::GATE_FLOOR, bad)]).unwrap();
+            let error = OnnxModel::metadata_from_bytes(&bytes)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                error.contains("gate_floor") && error.contains("[0, 1)"),
+                "{error}"
+            );
+        }
+        let ungated = std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/tiny_e2e.onnx"
+        ))
+        .unwrap();
+        let bytes = with_metadata(&ungated, &[(keys::GATE_FLOOR, "0.2")]).unwrap();
+        let error = OnnxModel::metadata_from_bytes(&bytes)
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("a floor needs a gate"), "{error}");
     }
 }

@@ -268,7 +268,7 @@ pub fn dataset(args: &DatasetOptions, stop: &AtomicBool) -> Result<bool, LabErro
 /// writes it), and whether the metadata named its split. Without one, a seen trial is
 /// `Train` until [`dataset`] assigns the seeded split, and an unseen one is `Test` with the
 /// category of why it is unseen.
-fn trial_info(file: &Path) -> Result<(TrialInfo, bool), LabError> {
+pub(crate) fn trial_info(file: &Path) -> Result<(TrialInfo, bool), LabError> {
     let reader = RecordingReader::open(file)?;
     let bad = |message: String| LabError::Input {
         path: file.to_path_buf(),

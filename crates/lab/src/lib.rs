@@ -6,6 +6,8 @@
 //! * [`evaluate`] and [`commands`]: recordings with ground truth replayed through the real
 //!   pipeline and scored (`mocapd eval`), or exported as training data (`mocapd dataset`,
 //!   [`dataset_export`]), split by [`splits`];
+//! * [`gate_floor`]: a gated model's gate floor, chosen on every garment's validation
+//!   trials (`mocapd gate-floor`);
 //! * [`report`]: `docs/report.md`, the paper's Table I and Figs. 7–9, from a benchmark;
 //! * [`demo`]: the live service and a simulated garment on loopback.
 //!
@@ -19,6 +21,7 @@ pub mod dataset_export;
 pub mod demo;
 mod error;
 pub mod evaluate;
+pub mod gate_floor;
 pub mod report;
 pub mod simulate;
 pub mod splits;

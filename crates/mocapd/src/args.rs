@@ -269,6 +269,17 @@ fn parse_family(name: &str) -> Result<mocap_sim::GarmentFamily, String> {
 }
 
 #[cfg(feature = "lab")]
+fn parse_category(name: &str) -> Result<mocap_lab::splits::Category, String> {
+    mocap_lab::splits::Category::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = mocap_lab::splits::Category::ALL
+            .iter()
+            .map(|c| c.name())
+            .collect();
+        format!("expected one of {}", names.join(", "))
+    })
+}
+
+#[cfg(feature = "lab")]
 fn parse_positive(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
@@ -342,6 +353,11 @@ pub struct SimulateArgs {
     /// With --benchmark: worker threads [default: the number of cores].
     #[arg(long, value_name = "N", requires = "benchmark", conflicts_with_all = ["out", "udp"], value_parser = clap::value_parser!(u16).range(1..))]
     pub jobs: Option<u16>,
+    /// With --benchmark: write only the trials of these categories (comma-separated: train,
+    /// validation, test_seen, test_subjects, test_arbitrary, test_cmu, test_garment), each
+    /// exactly the full benchmark's trial [default: all].
+    #[arg(long, value_name = "LIST", value_delimiter = ',', requires = "benchmark", conflicts_with_all = ["out", "udp"], value_parser = parse_category)]
+    pub categories: Option<Vec<mocap_lab::splits::Category>>,
     /// Garment family: regular, fitted-knit, shell, fleece or workwear (held out of
     /// training) [default: drawn from the training families by the seed].
     #[arg(long, value_name = "NAME", value_parser = parse_family, conflicts_with = "benchmark")]
@@ -413,6 +429,57 @@ pub struct EvalArgs {
     #[command(flatten)]
     pub estimator: EstimatorArgs,
 }
+/// `mocapd gate-floor`.
+#[cfg(feature = "lab")]
+#[derive(Debug, Clone, clap::Args)]
+#[command(after_help = "Example:
+  mocapd gate-floor --model models/e2e_default_13.onnx \\
+      --benchmark bench/loose --benchmark bench/tight --benchmark bench/extreme \\
+      --out models/e2e_default_13.onnx
+
+Only the validation trials of each benchmark are read (`mocapd simulate --benchmark DIR
+--categories validation` makes just those). The rule: the model's RMSE and MAE at or below
+the baseline's on every benchmark, then the lowest mean RMSE / baseline RMSE.")]
+pub struct GateFloorArgs {
+    /// The gated residual end-to-end model.
+    #[arg(long, value_name = "FILE.onnx")]
+    pub model: PathBuf,
+    /// A benchmark folder (one per garment preset; give it again for each).
+    #[arg(long = "benchmark", value_name = "DIR", required = true)]
+    pub benchmarks: Vec<PathBuf>,
+    /// Candidate floors, comma-separated, each in [0, 1) [default: 0 to 0.9 by 0.05].
+    #[arg(long, value_name = "LIST", value_delimiter = ',')]
+    pub floors: Option<Vec<f64>>,
+    /// Write the model with the chosen floor here (may be --model itself).
+    #[arg(long, value_name = "FILE.onnx")]
+    pub out: Option<PathBuf>,
+    /// Also write the sweep as JSON (whether or not a floor was chosen).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Worker threads [default: the number of cores].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    pub jobs: Option<u16>,
+}
+
+#[cfg(feature = "lab")]
+impl From<&GateFloorArgs> for mocap_lab::gate_floor::GateFloorOptions {
+    fn from(args: &GateFloorArgs) -> Self {
+        Self {
+            model: args.model.clone(),
+            benchmarks: args.benchmarks.clone(),
+            floors: args
+                .floors
+                .clone()
+                .unwrap_or_else(mocap_lab::gate_floor::default_floors),
+            out: args.out.clone(),
+            jobs: args.jobs.map_or_else(
+                || std::thread::available_parallelism().map_or(1, |n| n.get()),
+                usize::from,
+            ),
+        }
+    }
+}
+
 /// `mocapd dataset`.
 #[cfg(feature = "lab")]
 #[derive(Debug, Clone, clap::Args)]
@@ -448,6 +515,7 @@ impl From<&SimulateArgs> for mocap_lab::simulate::SimulateOptions {
             bvh_dir: args.bvh_dir.clone(),
             no_bvh: args.no_bvh,
             jobs: args.jobs,
+            categories: args.categories.clone(),
             garment_family: args.garment_family,
             mirror: args.mirror,
             time_warp: args.time_warp,

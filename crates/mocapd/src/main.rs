@@ -48,6 +48,9 @@ enum Command {
     /// Regenerate docs/report.md (Table I, Figs. 7-9, presets) from a benchmark.
     #[cfg(feature = "lab")]
     Report(args::ReportArgs),
+    /// Choose a gated model's gate floor on every garment's validation trials.
+    #[cfg(feature = "lab")]
+    GateFloor(args::GateFloorArgs),
 }
 
 /// Exit code of a run stopped by SIGINT or SIGTERM (128 + SIGINT, the shell convention).
@@ -88,6 +91,26 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(args) => {
             let report = mocap_lab::commands::eval(&(&args).into())?;
             println!("{}", report.to_table());
+            Ok(ExitCode::SUCCESS)
+        }
+        #[cfg(feature = "lab")]
+        Command::GateFloor(args) => {
+            let choice = mocap_lab::gate_floor::choose(&(&args).into())?;
+            print!("{}", choice.to_markdown());
+            if let Some(path) = &args.json {
+                choice.write_json(path)?;
+            }
+            match (choice.chosen, &args.out) {
+                (Some(floor), Some(out)) => {
+                    println!("chosen floor {floor}; wrote {}", out.display())
+                }
+                (Some(floor), None) => {
+                    println!("chosen floor {floor} (give --out to write the model)")
+                }
+                (None, _) => anyhow::bail!(
+                    "no floor keeps the model at or below the baseline on every benchmark's validation trials; nothing written"
+                ),
+            }
             Ok(ExitCode::SUCCESS)
         }
         #[cfg(feature = "lab")]

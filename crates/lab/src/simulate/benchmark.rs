@@ -21,7 +21,7 @@ use super::manifest::{
 };
 use super::plan::{PlannedTrial, plan};
 use super::trial::{LoadedClip, MotionChoice, record_trial};
-use crate::splits::HoldOuts;
+use crate::splits::{Category, HoldOuts};
 use mocap_recording::{RecordingWriter, WriterOptions, partial_path};
 
 /// How the manifest's `split` and `category` are chosen.
@@ -49,6 +49,10 @@ pub struct BenchmarkSettings {
     pub rig: Option<PathBuf>,
     /// Worker threads.
     pub jobs: usize,
+    /// Write only the trials of these categories (`None`: all). The plan is the full
+    /// benchmark's either way, so a trial written here is the full benchmark's trial, byte
+    /// for byte: validation and test trials can be made without the training trials.
+    pub categories: Option<Vec<Category>>,
 }
 
 /// The seed of trial `trial_id` in a benchmark seeded with `benchmark_seed`.
@@ -129,7 +133,10 @@ pub fn run(
         None => (Vec::new(), Vec::new()),
     };
     let holdouts = HoldOuts::default();
-    let planned = plan(settings, &holdouts, &clips);
+    let mut planned = plan(settings, &holdouts, &clips);
+    if let Some(categories) = &settings.categories {
+        planned.retain(|trial| categories.contains(&trial.category));
+    }
     let previous = read_manifest(&dir.join(MANIFEST));
     let mut done: Vec<ManifestEntry> = Vec::new();
     let mut todo: Vec<(PlannedTrial, f64)> = Vec::new();
@@ -164,6 +171,7 @@ pub fn run(
         looseness: settings.looseness,
         imus_per_segment: settings.imus_per_segment,
         planned_trials: planned.len(),
+        categories: settings.categories.clone(),
         complete: false,
         total_duration_s: 0.0,
         split_rule: SPLIT_RULE.into(),
@@ -293,7 +301,6 @@ mod tests {
     use std::collections::{BTreeMap, BTreeSet};
 
     use super::*;
-    use crate::splits::Category;
 
     fn settings(seed: u64) -> BenchmarkSettings {
         BenchmarkSettings {
@@ -305,6 +312,7 @@ mod tests {
             bvh_dir: None,
             rig: None,
             jobs: 1,
+            categories: None,
         }
     }
 

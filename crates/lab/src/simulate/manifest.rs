@@ -85,8 +85,11 @@ pub struct Manifest {
     pub looseness: Looseness,
     /// IMUs per segment.
     pub imus_per_segment: u8,
-    /// Trials planned.
+    /// Trials planned (of the written categories).
     pub planned_trials: usize,
+    /// The categories written, when not all of them (`mocapd simulate --categories`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub categories: Option<Vec<Category>>,
     /// Whether every planned trial is in `trials` (false after an interruption).
     pub complete: bool,
     /// Total simulated time of the listed trials, s.

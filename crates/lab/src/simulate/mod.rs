@@ -123,6 +123,8 @@ pub struct SimulateOptions {
     pub no_bvh: bool,
     /// With --benchmark: worker threads [default: the number of cores].
     pub jobs: Option<u16>,
+    /// With `benchmark`: write only the trials of these categories (`None`: all).
+    pub categories: Option<Vec<crate::splits::Category>>,
     /// The garment family (default: drawn from the training families by the seed).
     pub garment_family: Option<mocap_sim::GarmentFamily>,
     /// Mirror the motion left to right.
@@ -308,6 +310,7 @@ fn run_benchmark(
         bvh_dir,
         rig: args.rig.clone(),
         jobs,
+        categories: args.categories.clone(),
     };
     let bar = progress_bar("frames");
     let report = benchmark::run(&settings, stop, &bar);

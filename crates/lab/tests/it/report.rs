@@ -129,6 +129,7 @@ fn write_benchmark(dir: &Path, looseness: Looseness, trials: &[(&str, u32, Motio
         population_seed: 0,
         looseness,
         imus_per_segment: 1,
+        categories: None,
         planned_trials: entries.len(),
         complete: true,
         total_duration_s: entries.iter().map(|e| e.duration_s).sum(),

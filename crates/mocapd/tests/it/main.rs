@@ -8,6 +8,7 @@ mod api_support;
 mod bvh_support;
 mod cli_support;
 mod export_bvh;
+mod gate_floor;
 mod output_vmc;
 mod recording_schemas;
 #[path = "../../../recording/tests/it/recording_support.rs"]

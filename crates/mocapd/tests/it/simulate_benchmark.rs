@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use mocap_lab::simulate::benchmark::BenchmarkSettings;
 use mocap_lab::simulate::manifest::{MANIFEST, Manifest};
 use mocap_lab::simulate::plan::plan;
-use mocap_lab::splits::HoldOuts;
+use mocap_lab::splits::{Category, HoldOuts};
 use mocap_recording::{RecordingReader, topic};
 use mocap_sim::Looseness;
 use recording_support::{payload_digest, scratch_dir};
@@ -33,6 +33,11 @@ fn read_manifest(dir: &Path) -> Option<Manifest> {
 /// Start the benchmark in `dir`, wait until its manifest lists more than `listed` trials,
 /// interrupt it with SIGINT; its stdout.
 fn run_and_interrupt(dir: &Path, listed: usize) -> String {
+    run_and_interrupt_with(dir, listed, &[])
+}
+
+/// [`run_and_interrupt`] with more `mocapd simulate` arguments.
+pub fn run_and_interrupt_with(dir: &Path, listed: usize, extra: &[&str]) -> String {
     let child = Command::new(env!("CARGO_BIN_EXE_mocapd"))
         .args([
             "simulate",
@@ -43,6 +48,7 @@ fn run_and_interrupt(dir: &Path, listed: usize) -> String {
             "2",
         ])
         .args(["--seed", "21", "--looseness", "tight"])
+        .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -82,6 +88,7 @@ fn an_interrupted_benchmark_leaves_only_complete_listed_trials_and_resumes() {
         bvh_dir: None,
         rig: None,
         jobs: 2,
+        categories: None,
     };
     assert_eq!(
         manifest.planned_trials,
@@ -174,4 +181,40 @@ fn an_interrupted_benchmark_leaves_only_complete_listed_trials_and_resumes() {
             .iter()
             .all(|(file, _)| resumed.trials.iter().any(|t| &t.file == file))
     );
+}
+
+#[test]
+fn a_benchmark_of_chosen_categories_writes_exactly_the_full_plans_trials_of_those() {
+    let dir = scratch_dir("benchmark-categories");
+    run_and_interrupt_with(&dir, 0, &["--categories", "validation,test_garment"]);
+    let manifest = read_manifest(&dir).expect("a manifest after the interruption");
+    let settings = BenchmarkSettings {
+        dir: dir.clone(),
+        seed: 21,
+        population_seed: 0,
+        looseness: Looseness::Tight,
+        imus_per_segment: 1,
+        bvh_dir: None,
+        rig: None,
+        jobs: 2,
+        categories: None,
+    };
+    let full = plan(&settings, &HoldOuts::default(), &[]);
+    let chosen = [Category::Validation, Category::TestGarment];
+    assert_eq!(manifest.categories.as_deref(), Some(&chosen[..]));
+    assert_eq!(
+        manifest.planned_trials,
+        full.iter().filter(|t| chosen.contains(&t.category)).count()
+    );
+    assert!(manifest.planned_trials > 0 && manifest.planned_trials < full.len());
+    assert!(!manifest.trials.is_empty());
+    for trial in &manifest.trials {
+        assert!(chosen.contains(&trial.category), "{}", trial.trial_id);
+        let planned = full
+            .iter()
+            .find(|t| t.plan.trial_id == trial.trial_id)
+            .expect("a trial of the full plan");
+        assert_eq!(trial.seed, planned.plan.seed);
+        assert_eq!(trial.subject, planned.plan.subject);
+    }
 }

@@ -3,7 +3,7 @@
 //! the hybrid's Eq. 2 cannot — or, beyond the paper, to a gated correction of the
 //! baseline's joint rotations, so that a network that knows nothing leaves the baseline.
 
-use mocap_infer::{OutputKind, residual_rotation, rotation_from_euler_zyx};
+use mocap_infer::{OutputKind, gate_gain, residual_rotation, rotation_from_euler_zyx};
 use mocap_kinematics::Skeleton;
 
 use super::{LearnedCore, LearnedError, ModelBytes, finite_triple};
@@ -17,7 +17,8 @@ use crate::frame::{EstimatorInput, JointEstimate};
 ///   of joint `j` as Euler `[z, y, x]` rad;
 /// - **residual** (output kind `joint_residual`): output `j` is a rotation vector `r_j`
 ///   (rad, child frame) and, with a gate, `c_j` a logit, and the joint is
-///   `q_baseline_j · exp(σ(c_j) · r_j)` (`mocap_infer::residual_rotation`) — the
+///   `q_baseline_j · exp(g_j · r_j)`, `g_j = σ(c_j)` above the model's gate floor
+///   (`mocap_infer::gate_gain`, `mocap_infer::residual_rotation`) — the
 ///   baseline this estimator computes for fallback anyway. A zero output, or a closed gate,
 ///   is the baseline exactly; the gate is the network's per-joint confidence, trained on
 ///   the composed rotation, so where it is unsure it pulls the answer back to Eq. 2.
@@ -27,6 +28,8 @@ use crate::frame::{EstimatorInput, JointEstimate};
 pub struct EndToEnd {
     core: LearnedCore,
     residual: bool,
+    /// The model's gate floor (`mocap_infer::keys::GATE_FLOOR`).
+    gate_floor: f64,
 }
 
 impl EndToEnd {
@@ -34,8 +37,12 @@ impl EndToEnd {
     /// metadata does not match the features the pipeline produces for it.
     pub fn from_model(model: ModelBytes<'_>, skeleton: &Skeleton) -> Result<Self, LearnedError> {
         let core = LearnedCore::load(model, skeleton, OutputKind::Joints)?;
-        let residual = core.model.io().residual;
-        Ok(Self { core, residual })
+        let io = core.model.io();
+        Ok(Self {
+            core,
+            residual: io.residual,
+            gate_floor: io.gate_floor,
+        })
     }
 
     /// What the model says about itself (spec, training data hash, validation metrics).
@@ -48,14 +55,15 @@ impl EndToEnd {
         self.core.inference_failures
     }
 
-    /// The gate `σ(c_j)` per joint of the last frame, for a gated residual model: how much
-    /// of its correction the network applied (0: the baseline, 1: the whole correction).
+    /// The gain per joint of the last frame, for a gated residual model: how much of its
+    /// correction the network applied (0: the baseline, 1: the whole correction), its gate
+    /// `σ(c_j)` above the model's floor (`mocap_infer::gate_gain`).
     pub fn gates(&self) -> Option<impl Iterator<Item = f64> + '_> {
         (!self.core.gate.is_empty()).then(|| {
             self.core
                 .gate
                 .iter()
-                .map(|&c| mocap_infer::sigmoid(f64::from(c)))
+                .map(|&c| gate_gain(Some(f64::from(c)), self.gate_floor))
         })
     }
 
@@ -71,7 +79,7 @@ impl EndToEnd {
                 Some(_) => return None,
                 None => None,
             };
-            residual_rotation(&baseline, zyx, logit)
+            residual_rotation(&baseline, zyx, gate_gain(logit, self.gate_floor))
         } else {
             rotation_from_euler_zyx(zyx)
         };

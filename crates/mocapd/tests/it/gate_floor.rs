@@ -1,0 +1,182 @@
+//! `mocapd gate-floor` on the validation trials of a planner benchmark: it reads only
+//! validation trials, its baseline and floor-0 figures are what `mocapd eval` gives on the
+//! same files, it chooses by the rule (never worse on any benchmark, then the best mean
+//! ratio), and the model it writes carries the floor and scores as the chosen row says.
+
+use std::path::Path;
+
+use serde_json::Value;
+
+use crate::cli_support::{mocapd, mocapd_ok};
+use crate::recording_support::scratch_dir;
+use crate::simulate_benchmark::run_and_interrupt_with;
+
+const SHIPPED: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../models/e2e_default_13.onnx"
+);
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// `mocapd eval FILES --estimator KIND [--model M]`: overall (RMSE, MAE).
+fn eval(files: &[String], kind: &str, model: Option<&Path>, json: &Path) -> (f64, f64) {
+    let mut args: Vec<&str> = vec!["eval"];
+    args.extend(files.iter().map(String::as_str));
+    args.extend(["--estimator", kind, "--json", json.to_str().unwrap()]);
+    if let Some(model) = model {
+        args.extend(["--model", model.to_str().unwrap()]);
+    }
+    mocapd_ok(&args);
+    let overall = &read_json(json)["overall"];
+    (
+        overall["rmse_deg"].as_f64().unwrap(),
+        overall["mae_deg"].as_f64().unwrap(),
+    )
+}
+
+fn score(value: &Value) -> (f64, f64) {
+    (
+        value["rmse_deg"].as_f64().unwrap(),
+        value["mae_deg"].as_f64().unwrap(),
+    )
+}
+
+fn close(a: (f64, f64), b: (f64, f64)) -> bool {
+    (a.0 - b.0).abs() < 1e-9 && (a.1 - b.1).abs() < 1e-9
+}
+
+#[test]
+fn the_gate_floor_is_chosen_by_the_rule_on_validation_trials_and_written_into_the_model() {
+    let bench = scratch_dir("gate-floor-bench");
+    // At least two validation trials, then a test trial beside them that must be ignored.
+    run_and_interrupt_with(&bench, 1, &["--categories", "validation"]);
+    let manifest = read_json(&bench.join("manifest.json"));
+    let files: Vec<String> = manifest["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| {
+            bench
+                .join(t["file"].as_str().unwrap())
+                .display()
+                .to_string()
+        })
+        .collect();
+    // A fresh manifest (the helper waits for it to list a trial); the files stay.
+    std::fs::remove_file(bench.join("manifest.json")).unwrap();
+    run_and_interrupt_with(&bench, 0, &["--categories", "test_subjects"]);
+    let work = scratch_dir("gate-floor-out");
+    let out = work.join("floored.onnx");
+    let sweep = work.join("sweep.json");
+    let output = mocapd(&[
+        "gate-floor",
+        "--model",
+        SHIPPED,
+        "--benchmark",
+        bench.to_str().unwrap(),
+        "--floors",
+        "0.5,0,0.9",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+        sweep.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let sweep = read_json(&sweep);
+
+    let set = &sweep["sets"][0];
+    assert_eq!(set["trials"].as_u64().unwrap() as usize, files.len());
+    assert_eq!(set["preset"], "tight");
+
+    // The same figures as `mocapd eval` on the same files.
+    let json = work.join("eval.json");
+    let baseline = eval(&files, "baseline", None, &json);
+    assert!(close(score(&set["baseline"]), baseline), "{set}");
+    let floors = sweep["floors"].as_array().unwrap();
+    let listed: Vec<f64> = floors
+        .iter()
+        .map(|f| f["floor"].as_f64().unwrap())
+        .collect();
+    assert_eq!(listed, [0.0, 0.5, 0.9], "ascending");
+    let as_shipped = eval(&files, "e2e", Some(Path::new(SHIPPED)), &json);
+    assert!(close(score(&floors[0]["scores"][0]), as_shipped));
+
+    // The rule, recomputed from the figures.
+    let safe: Vec<bool> = floors
+        .iter()
+        .map(|f| {
+            let (rmse, mae) = score(&f["scores"][0]);
+            rmse <= baseline.0 && mae <= baseline.1
+        })
+        .collect();
+    let expected = floors
+        .iter()
+        .zip(&safe)
+        .filter(|(_, safe)| **safe)
+        .map(|(f, _)| {
+            (
+                score(&f["scores"][0]).0 / baseline.0,
+                f["floor"].as_f64().unwrap(),
+            )
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
+        .map(|(_, floor)| floor);
+    assert_eq!(sweep["chosen"].as_f64(), expected, "{sweep}");
+    assert!(
+        stdout.contains("| floor |") && stdout.contains("| baseline |"),
+        "{stdout}"
+    );
+
+    match expected {
+        Some(floor) => {
+            assert!(output.status.success(), "{stderr}");
+            let row = floors
+                .iter()
+                .find(|f| f["floor"].as_f64() == Some(floor))
+                .unwrap();
+            let written = eval(&files, "e2e", Some(&out), &json);
+            assert!(close(written, score(&row["scores"][0])));
+            assert!(
+                stdout.contains(&format!("chosen floor {floor}")),
+                "{stdout}"
+            );
+        }
+        None => {
+            assert_eq!(output.status.code(), Some(1), "{stderr}");
+            assert!(stderr.contains("no floor keeps the model"), "{stderr}");
+            assert!(!out.exists(), "nothing written without a safe floor");
+        }
+    }
+}
+
+#[test]
+fn gate_floor_refuses_what_it_cannot_use_in_one_line() {
+    let work = scratch_dir("gate-floor-refusals");
+    let ungated = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/hybrid_default_13.onnx"
+    );
+    for (args, expected) in [
+        (
+            vec!["--model", ungated, "--benchmark", "."],
+            "not a gated residual model",
+        ),
+        (
+            vec!["--model", SHIPPED, "--benchmark", ".", "--floors", "1"],
+            "not in [0, 1)",
+        ),
+        (
+            vec!["--model", SHIPPED, "--benchmark", work.to_str().unwrap()],
+            "holds no .mcap recordings",
+        ),
+    ] {
+        let output = mocapd(&[&["gate-floor"][..], &args].concat());
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    }
+}
