@@ -40,11 +40,17 @@ for path in /usr/bin/mocapd /etc/mocapd/mocapd.toml /usr/share/mocapd/models/e2e
     [[ -e "$path" ]] || { echo "package-test: $path not installed" >&2; exit 1; }
 done
 getent passwd mocapd >/dev/null || { echo "package-test: no mocapd user" >&2; exit 1; }
+if command -v systemd-analyze >/dev/null; then
+    # The installed unit parses, and every path it names exists.
+    systemd-analyze verify /lib/systemd/system/mocapd.service
+fi
 
 work="$(mktemp -d)"
 chmod 755 "$work"
 port="$(python3 -c 'import socket; s=socket.socket(socket.AF_INET, socket.SOCK_DGRAM); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
-(cd / && exec runuser -u mocapd -- /usr/bin/mocapd run --config /etc/mocapd/mocapd.toml \
+# setpriv execs the service itself as the package's user (runuser would sit between, and
+# turn the SIGTERM below into a failure of its own).
+(cd / && exec setpriv --reuid mocapd --regid mocapd --init-groups -- /usr/bin/mocapd run --config /etc/mocapd/mocapd.toml \
     --estimator e2e --bind "127.0.0.1:$port" --no-http >"$work/frames.jsonl" 2>"$work/service.log") &
 service=$!
 sleep 1

@@ -85,12 +85,14 @@ pub fn residual_rotation(
 }
 
 /// How much of its correction a residual model applies to a joint: `σ(logit)` lifted off a
-/// floor `f` chosen on validation trials, `max(0, (σ(logit) − f) / (1 − f))`, so that a
-/// joint whose confidence is at or below the floor is the baseline exactly and a fully
-/// open gate is still the whole correction; 1 without a gate.
+/// floor `f` in [0, 1] chosen on validation trials, `max(0, (σ(logit) − f) / (1 − f))`, so
+/// that a joint whose confidence is at or below the floor is the baseline exactly and a
+/// fully open gate is still the whole correction; a floor of 1 leaves the joint at the
+/// baseline always. 1 without a gate.
 pub fn gate_gain(gate_logit: Option<f64>, floor: f64) -> f64 {
     match gate_logit {
         None => 1.0,
+        Some(_) if floor >= 1.0 => 0.0,
         Some(logit) if floor <= 0.0 => sigmoid(logit),
         Some(logit) => ((sigmoid(logit) - floor) / (1.0 - floor)).max(0.0),
     }
@@ -205,6 +207,8 @@ mod tests {
         // σ(ln 3) = 0.75: halfway from a floor of 0.5 to a fully open gate.
         assert_relative_eq!(gate_gain(Some(3f64.ln()), 0.5), 0.5, epsilon = 1e-12);
         assert_eq!(gate_gain(Some(1e4), 0.5), 1.0);
+        // A floor of 1: the baseline, however sure the network is.
+        assert_eq!(gate_gain(Some(1e4), 1.0), 0.0);
         // The gain grows with the confidence, continuously.
         let gains: Vec<f64> = (-40..=40)
             .map(|i| gate_gain(Some(f64::from(i) / 8.0), 0.3))

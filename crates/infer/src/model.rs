@@ -26,9 +26,10 @@ pub mod keys {
     pub const OUTPUT_KIND: &str = "mocap.output_kind";
     /// `joint_logit` when the graph has the per-joint confidence output `gate`.
     pub const GATE: &str = "mocap.io.gate";
-    /// The gate floor (decimal in [0, 1), with a gate only; absent: 0): below it a joint's
+    /// The gate floors (with a gate only; absent: 0): one decimal in [0, 1] for every
+    /// joint, or one per joint, comma-separated, in joint order. Below its floor a joint's
     /// correction is left out (`crate::gate_gain`). Chosen on validation trials after
-    /// training (`training/choose_gate_floor.py`), never on a test split.
+    /// training (`mocapd gate-floor`), never on a test split.
     pub const GATE_FLOOR: &str = "mocap.io.gate_floor";
     /// `q_parent_child_wxyz` when the graph takes the baseline's joint rotations as input
     /// `baseline`.
@@ -124,15 +125,13 @@ pub mod names {
 /// with `r` its output (a rotation vector per joint, rad, in the child's frame) and `g` 1
 /// or, with a gate, `σ(logit)` per joint; it may read the baseline's joint rotations; and
 /// it may carry a recurrent state from frame to frame.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct ModelIo {
     /// The main output is a rotation vector per joint applied to the baseline
     /// (`joint_residual`), not the joint rotations (`joints`). Joints models only.
     pub residual: bool,
     /// A second output `gate`: one logit per joint, `g = σ(logit)`. Residual models only.
     pub gate: bool,
-    /// The gate floor ([`keys::GATE_FLOOR`]): the gain is `crate::gate_gain(logit, floor)`.
-    pub gate_floor: f64,
     /// An input `baseline`: the baseline's `q_parent_child` per joint, `[w, x, y, z]`, w ≥ 0.
     pub baseline_input: bool,
     /// Length of the recurrent state (input `state`, output `state_next`); 0: stateless.
@@ -148,6 +147,9 @@ pub struct ModelMetadata {
     pub output_kind: OutputKind,
     /// Extra inputs and outputs, and how joints outputs compose with the baseline.
     pub io: ModelIo,
+    /// The gate floor of every joint, in joint order ([`keys::GATE_FLOOR`]; all 0 without
+    /// the key, empty without a gate): the gain is `crate::gate_gain(logit, floor)`.
+    pub gate_floors: Vec<f64>,
     /// Hash of the training data set's manifest.
     pub manifest_hash: String,
     /// Validation metrics as the JSON text the trainer wrote.
@@ -218,15 +220,36 @@ impl ModelMetadata {
             let reason = "a gate needs output kind joint_residual".into();
             return Err(bad(keys::GATE, names::JOINT_LOGIT, reason));
         }
-        let gate_floor = match properties.get(keys::GATE_FLOOR) {
-            None => 0.0,
-            Some(text) => match text.parse::<f64>() {
-                Ok(floor) if gate && (0.0..1.0).contains(&floor) => floor,
-                Ok(_) if !gate => {
-                    return Err(bad(keys::GATE_FLOOR, text, "a floor needs a gate".into()));
+        let joints = spec.skeleton().joints().len();
+        let gate_floors = match properties.get(keys::GATE_FLOOR) {
+            None if gate => vec![0.0; joints],
+            None => Vec::new(),
+            Some(text) if !gate => {
+                return Err(bad(keys::GATE_FLOOR, text, "a floor needs a gate".into()));
+            }
+            Some(text) => {
+                let floors: Option<Vec<f64>> = text
+                    .split(',')
+                    .map(|f| {
+                        f.trim()
+                            .parse::<f64>()
+                            .ok()
+                            .filter(|f| (0.0..=1.0).contains(f))
+                    })
+                    .collect();
+                match floors {
+                    Some(f) if f.len() == 1 => vec![f[0]; joints],
+                    Some(f) if f.len() == joints => f,
+                    Some(f) => {
+                        let reason = format!("{} floors for {joints} joints", f.len());
+                        return Err(bad(keys::GATE_FLOOR, text, reason));
+                    }
+                    None => {
+                        let reason = "not numbers in [0, 1], comma-separated".into();
+                        return Err(bad(keys::GATE_FLOOR, text, reason));
+                    }
                 }
-                _ => return Err(bad(keys::GATE_FLOOR, text, "not a number in [0, 1)".into())),
-            },
+            }
         };
         let baseline_input = flag(keys::BASELINE_INPUT, names::Q_PARENT_CHILD_WXYZ)?;
         let state_len = match properties.get(keys::STATE_LEN) {
@@ -246,10 +269,10 @@ impl ModelMetadata {
             io: ModelIo {
                 residual,
                 gate,
-                gate_floor,
                 baseline_input,
                 state_len,
             },
+            gate_floors,
             manifest_hash: get(keys::MANIFEST_HASH)?,
             validation_metrics: get(keys::VALIDATION)?,
             command: get(keys::COMMAND)?,
@@ -654,11 +677,13 @@ mod tests {
         let floored =
             with_metadata(&original, &[(keys::GATE_FLOOR, "0.25"), ("x.new", "1")]).unwrap();
         let metadata = OnnxModel::metadata_from_bytes(&floored).unwrap();
-        assert_eq!(metadata.io.gate_floor, 0.25);
+        assert_eq!(metadata.gate_floors, [0.25; 12]);
         assert_eq!(metadata.properties["x.new"], "1");
-        let replaced = with_metadata(&floored, &[(keys::GATE_FLOOR, "0.5")]).unwrap();
+        let per_joint = "0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,1,0.05";
+        let replaced = with_metadata(&floored, &[(keys::GATE_FLOOR, per_joint)]).unwrap();
         let metadata = OnnxModel::metadata_from_bytes(&replaced).unwrap();
-        assert_eq!(metadata.io.gate_floor, 0.5);
+        assert_eq!(metadata.gate_floors[..3], [0.0, 0.1, 0.2]);
+        assert_eq!(metadata.gate_floors[10..], [1.0, 0.05]);
         let before = OnnxModel::metadata_from_bytes(&original).unwrap();
         assert_eq!(metadata.properties.len(), before.properties.len() + 2);
 
@@ -681,16 +706,21 @@ mod tests {
     #[test]
     fn a_gate_floor_out_of_range_or_without_a_gate_is_refused() {
         let gated = std::fs::read(SHIPPED_GATED).unwrap();
-        for bad in ["1", "-0.1", "NaN", "half"] {
+        for bad in ["1.5", "-0.1", "NaN", "half", "0.1,,0.2"] {
             let bytes = with_metadata(&gated, &[(keys::GATE_FLOOR, bad)]).unwrap();
             let error = OnnxModel::metadata_from_bytes(&bytes)
                 .unwrap_err()
                 .to_string();
             assert!(
-                error.contains("gate_floor") && error.contains("[0, 1)"),
+                error.contains("gate_floor") && error.contains("[0, 1]"),
                 "{error}"
             );
         }
+        let bytes = with_metadata(&gated, &[(keys::GATE_FLOOR, "0.1,0.2")]).unwrap();
+        let error = OnnxModel::metadata_from_bytes(&bytes)
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("2 floors for 12 joints"), "{error}");
         let ungated = std::fs::read(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/tests/fixtures/tiny_e2e.onnx"

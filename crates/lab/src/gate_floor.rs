@@ -1,25 +1,27 @@
-//! `mocapd gate-floor`: the gate floor of a gated residual end-to-end model, chosen on the
-//! validation trials of every garment preset, never on a test trial, and written into the
-//! model that ships.
+//! `mocapd gate-floor`: the gate floors of a gated residual end-to-end model, one per
+//! joint, chosen on the validation trials of every garment preset, never on a test trial,
+//! and written into the model that ships.
 //!
 //! A gated model answers `q_baseline · exp(g · r)` per joint with `g = σ(c)` its
-//! confidence; the floor `f` turns that into `g = max(0, (σ(c) − f) / (1 − f))`
+//! confidence; a floor `f` turns that into `g = max(0, (σ(c) − f) / (1 − f))`
 //! (`mocap_infer::gate_gain`), so the corrections the network is least sure of are left
-//! out and the joint is the baseline exactly. Training cannot make the network never worse
-//! than the rotation chain on every garment (a tight garment has little slip to correct and
-//! the network's small errors show); the floor is the fallback that can, chosen after
-//! training by this rule:
+//! out and the joint is the baseline exactly (a floor of 1: always). Training cannot make
+//! the network never worse than the rotation chain on every garment (a tight garment has
+//! little slip to correct and the network's small errors show); the floors are the fallback
+//! that can, chosen after training by this rule:
 //!
 //! 1. score the baseline and the model at every candidate floor on each benchmark's
 //!    validation trials (held-out subjects and performers; the planner's `validation`
-//!    category);
-//! 2. keep the floors at which the model's RMSE and MAE are at or below the baseline's on
-//!    *every* benchmark;
-//! 3. of those, take the one with the lowest mean of `RMSE_model / RMSE_baseline` over the
-//!    benchmarks (each garment weighs the same, whatever its scale), the lowest floor on a
-//!    tie.
+//!    category), per joint: the sums of squared and of absolute Euler errors;
+//! 2. for each joint keep the floors at which both sums are at or below the baseline's on
+//!    *every* benchmark (none kept: the floor is 1, the baseline);
+//! 3. of those, take the one with the lowest `Σ_benchmarks SSE_joint / SSE_baseline,all
+//!    joints` (each garment weighs the same, whatever its scale; the sum over joints of this
+//!    is the mean of `MSE_model / MSE_baseline`), the lowest floor on a tie.
 //!
-//! No kept floor means no floor makes the model safe: the command fails and writes nothing.
+//! Because every joint is at or below the baseline on every benchmark, so is the pooled
+//! RMSE and MAE; the command checks this on the model it writes, and refuses to write a
+//! model that is not.
 
 use std::path::{Path, PathBuf};
 
@@ -31,10 +33,12 @@ use serde_json::json;
 
 use crate::LabError;
 use crate::commands::{evaluate_files, expand_inputs, trial_info};
+use crate::evaluate::EvalReport;
 
 /// The floors tried by default: 0 (the model as trained) to 0.9 in steps of 0.05.
 pub fn default_floors() -> Vec<f64> {
-    (0..=18).map(|i| f64::from(i) * 0.05).collect()
+    // i / 20, not i × 0.05: the floors print as 0.15, never 0.15000000000000002.
+    (0..=18).map(|i| f64::from(i) / 20.0).collect()
 }
 
 /// What `mocapd gate-floor` is given.
@@ -44,26 +48,82 @@ pub struct GateFloorOptions {
     pub model: PathBuf,
     /// Benchmark folders, one per garment preset; only their validation trials are read.
     pub benchmarks: Vec<PathBuf>,
-    /// Candidate floors, each in [0, 1).
+    /// Candidate floors, each in [0, 1] (1 is always added: the baseline).
     pub floors: Vec<f64>,
-    /// Where to write the model with the chosen floor (`None`: choose only).
+    /// Where to write the model with the chosen floors (`None`: choose only).
     pub out: Option<PathBuf>,
     /// Worker threads.
     pub jobs: usize,
 }
 
-/// Pooled errors of one estimator on one benchmark's validation trials, degrees.
+/// One joint's error sums on a validation set (Euler angles, degrees).
 #[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointSums {
+    /// Σ of squared angle errors over the joint's valid frames and three angles, deg².
+    pub squared: f64,
+    /// Σ of absolute angle errors, deg.
+    pub absolute: f64,
+    /// Valid frames.
+    pub valid: u64,
+}
+
+impl JointSums {
+    fn at_or_below(&self, baseline: &JointSums) -> bool {
+        self.squared <= baseline.squared && self.absolute <= baseline.absolute
+    }
+}
+
+/// Pooled errors of one estimator on one benchmark's validation trials, degrees.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Score {
     /// Euler RMSE over every valid joint-frame.
     pub rmse_deg: f64,
     /// Euler MAE over every valid joint-frame.
     pub mae_deg: f64,
+    /// Per joint, joint order.
+    pub joints: Vec<JointSums>,
 }
 
 impl Score {
+    fn from_report(report: &EvalReport) -> Option<Self> {
+        let overall = &report.errors.overall;
+        let joints = report
+            .errors
+            .joints
+            .iter()
+            .map(|j| {
+                let e = &j.errors;
+                let n = 3.0 * e.valid as f64;
+                JointSums {
+                    squared: e.euler_rmse_deg.map_or(0.0, |r| r * r * n),
+                    absolute: e.euler_mae_deg.map_or(0.0, |m| m * n),
+                    valid: e.valid,
+                }
+            })
+            .collect();
+        Some(Self {
+            rmse_deg: overall.euler_rmse_deg?,
+            mae_deg: overall.euler_mae_deg?,
+            joints,
+        })
+    }
+
     fn at_or_below(&self, baseline: &Score) -> bool {
         self.rmse_deg <= baseline.rmse_deg && self.mae_deg <= baseline.mae_deg
+    }
+
+    fn squared_total(&self) -> f64 {
+        self.joints.iter().map(|j| j.squared).sum()
+    }
+
+    fn to_json(&self) -> serde_json::Value {
+        json!({
+            "rmse_deg": self.rmse_deg,
+            "mae_deg": self.mae_deg,
+            "joints": self.joints.iter().map(|j| json!({
+                "squared": j.squared, "absolute": j.absolute, "valid": j.valid,
+            })).collect::<Vec<_>>(),
+        })
     }
 }
 
@@ -80,125 +140,166 @@ pub struct ValidationSet {
     pub baseline: Score,
 }
 
-/// The model at one floor, per validation set (in [`GateFloorChoice::sets`] order).
+/// The model with one floor on every joint, per validation set (in
+/// [`GateFloorChoice::sets`] order).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FloorRow {
     /// The floor.
     pub floor: f64,
     /// The model's scores.
     pub scores: Vec<Score>,
-    /// Whether the model is at or below the baseline on every set (rule 2).
-    pub safe: bool,
-    /// Mean of `RMSE_model / RMSE_baseline` over the sets (rule 3).
-    pub mean_rmse_ratio: f64,
 }
 
 impl FloorRow {
-    /// The row of `floor` with the model's `scores` on `sets` (rules 2 and 3).
-    pub fn new(floor: f64, scores: Vec<Score>, sets: &[ValidationSet]) -> Self {
-        let safe = scores
+    fn safe(&self, sets: &[ValidationSet]) -> bool {
+        self.scores
             .iter()
             .zip(sets)
-            .all(|(score, set)| score.at_or_below(&set.baseline));
-        let mean_rmse_ratio = scores
-            .iter()
-            .zip(sets)
-            .map(|(score, set)| score.rmse_deg / set.baseline.rmse_deg)
-            .sum::<f64>()
-            / sets.len() as f64;
-        Self {
-            floor,
-            scores,
-            safe,
-            mean_rmse_ratio,
-        }
+            .all(|(score, set)| score.at_or_below(&set.baseline))
     }
 }
 
-/// Rule 3 over the rows: the safe floor with the lowest mean RMSE ratio, the lowest floor
-/// on a tie; `None` when no floor is safe.
-pub fn select(rows: &[FloorRow]) -> Option<f64> {
-    rows.iter()
-        .filter(|row| row.safe)
-        .min_by(|a, b| {
-            a.mean_rmse_ratio
-                .total_cmp(&b.mean_rmse_ratio)
-                .then(a.floor.total_cmp(&b.floor))
-        })
-        .map(|row| row.floor)
+/// Mean of `RMSE / RMSE_baseline` over the sets.
+fn mean_rmse_ratio(scores: &[Score], sets: &[ValidationSet]) -> f64 {
+    scores
+        .iter()
+        .zip(sets)
+        .map(|(score, set)| score.rmse_deg / set.baseline.rmse_deg)
+        .sum::<f64>()
+        / sets.len() as f64
 }
 
-/// The sweep and the floor it chose.
+/// The sweep and the floors it chose.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GateFloorChoice {
+    /// The joints, in the model's order.
+    pub joints: Vec<String>,
     /// The validation sets, in the order given.
     pub sets: Vec<ValidationSet>,
-    /// Every candidate floor, ascending.
+    /// Every candidate floor on every joint, ascending.
     pub rows: Vec<FloorRow>,
-    /// The chosen floor (`None`: no floor is safe).
-    pub chosen: Option<f64>,
+    /// The chosen floor per joint (rules 2 and 3).
+    pub floors: Vec<f64>,
+    /// The model with the chosen floors, per set.
+    pub chosen: Vec<Score>,
+}
+
+/// Rules 2 and 3: per joint, the safe floor with the lowest sum over the sets of the
+/// joint's squared errors relative to the baseline's over all joints; 1 (the baseline)
+/// where no floor is safe.
+pub fn select(sets: &[ValidationSet], rows: &[FloorRow]) -> Vec<f64> {
+    let joints = sets.first().map_or(0, |s| s.baseline.joints.len());
+    (0..joints)
+        .map(|joint| {
+            rows.iter()
+                .filter(|row| {
+                    row.scores
+                        .iter()
+                        .zip(sets)
+                        .all(|(s, set)| s.joints[joint].at_or_below(&set.baseline.joints[joint]))
+                })
+                .map(|row| {
+                    let cost: f64 = row
+                        .scores
+                        .iter()
+                        .zip(sets)
+                        .map(|(s, set)| s.joints[joint].squared / set.baseline.squared_total())
+                        .sum();
+                    (cost, row.floor)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
+                .map_or(1.0, |(_, floor)| floor)
+        })
+        .collect()
 }
 
 impl GateFloorChoice {
-    /// The sweep as a Markdown table (for the model card), chosen row in bold.
+    /// Whether the model with the chosen floors is at or below the baseline on every set.
+    pub fn safe(&self) -> bool {
+        self.chosen
+            .iter()
+            .zip(&self.sets)
+            .all(|(score, set)| score.at_or_below(&set.baseline))
+    }
+
+    /// The chosen floors as the model's metadata holds them.
+    pub fn floors_text(&self) -> String {
+        let floors: Vec<String> = self.floors.iter().map(f64::to_string).collect();
+        floors.join(",")
+    }
+
+    /// The sweep as Markdown (for the model card): one row per floor on every joint, the
+    /// chosen per-joint floors in bold, then the floor of each joint.
     pub fn to_markdown(&self) -> String {
-        let mut head = String::from("| floor |");
+        let mut text = String::from("| floor |");
         let mut rule = String::from("|---|");
         for set in &self.sets {
-            head += &format!(" {} RMSE / MAE (°) |", set.preset);
+            text += &format!(" {} RMSE / MAE (°) |", set.preset);
             rule += "---|";
         }
-        head += " mean RMSE / baseline | never worse |\n";
-        rule += "---|---|\n";
-        let mut text = head + &rule;
-        text += "| baseline |";
-        for set in &self.sets {
-            text += &format!(
-                " {:.2} / {:.2} |",
-                set.baseline.rmse_deg, set.baseline.mae_deg
+        text += " mean RMSE / baseline | never worse |\n";
+        text += &(rule + "---|---|\n");
+        let mut line = |name: &str, scores: Vec<(f64, f64)>, ratio: f64, safe: bool| {
+            text += &format!("| {name} |");
+            for (rmse, mae) in scores {
+                text += &format!(" {rmse:.2} / {mae:.2} |");
+            }
+            text += &format!(" {ratio:.3} | {} |\n", if safe { "yes" } else { "no" });
+        };
+        let pair = |s: &Score| (s.rmse_deg, s.mae_deg);
+        line(
+            "baseline",
+            self.sets.iter().map(|s| pair(&s.baseline)).collect(),
+            1.0,
+            true,
+        );
+        for row in &self.rows {
+            line(
+                &format!("{:.2}", row.floor),
+                row.scores.iter().map(pair).collect(),
+                mean_rmse_ratio(&row.scores, &self.sets),
+                row.safe(&self.sets),
             );
         }
-        text += " 1.000 | |\n";
-        for row in &self.rows {
-            let bold = if Some(row.floor) == self.chosen {
-                "**"
-            } else {
-                ""
-            };
-            text += &format!("| {bold}{:.2}{bold} |", row.floor);
-            for score in &row.scores {
-                text += &format!(" {:.2} / {:.2} |", score.rmse_deg, score.mae_deg);
-            }
-            let safe = if row.safe { "yes" } else { "no" };
-            text += &format!(" {:.3} | {safe} |\n", row.mean_rmse_ratio);
-        }
-        text
+        line(
+            "**per joint (chosen)**",
+            self.chosen.iter().map(pair).collect(),
+            mean_rmse_ratio(&self.chosen, &self.sets),
+            self.safe(),
+        );
+        let floors: Vec<String> = self
+            .joints
+            .iter()
+            .zip(&self.floors)
+            .map(|(joint, floor)| format!("{joint} {floor:.2}"))
+            .collect();
+        text + &format!("\nfloors per joint: {}\n", floors.join(", "))
     }
 
     /// The sweep as JSON (what the model's `mocap.io.gate_floor.selection` holds).
     pub fn to_json(&self) -> serde_json::Value {
-        let score = |s: &Score| json!({"rmse_deg": s.rmse_deg, "mae_deg": s.mae_deg});
         json!({
-            "rule": "validation trials of every benchmark; model RMSE and MAE at or below the \
-                     baseline's on every one; then the lowest mean RMSE / baseline RMSE",
-            "chosen": self.chosen,
+            "rule": "per joint, on the validation trials of every benchmark: the floors whose \
+                     squared and absolute error sums are at or below the baseline's on every \
+                     one (none: 1, the baseline), then the lowest sum over benchmarks of the \
+                     joint's squared errors over the baseline's of all joints",
+            "joints": self.joints,
+            "floors": self.floors,
+            "safe": self.safe(),
+            "chosen": self.chosen.iter().map(Score::to_json).collect::<Vec<_>>(),
             "sets": self.sets.iter().map(|set| json!({
                 "benchmark": set.dir.file_name().map(|n| n.to_string_lossy().into_owned()),
                 "preset": set.preset,
                 "trials": set.trials,
-                "baseline": score(&set.baseline),
+                "baseline": set.baseline.to_json(),
             })).collect::<Vec<_>>(),
-            "floors": self.rows.iter().map(|row| json!({
+            "rows": self.rows.iter().map(|row| json!({
                 "floor": row.floor,
-                "scores": row.scores.iter().map(score).collect::<Vec<_>>(),
-                "safe": row.safe,
-                "mean_rmse_ratio": row.mean_rmse_ratio,
+                "scores": row.scores.iter().map(Score::to_json).collect::<Vec<_>>(),
             })).collect::<Vec<_>>(),
         })
     }
-}
 
-impl GateFloorChoice {
     /// Write [`Self::to_json`] to `path`, pretty-printed.
     pub fn write_json(&self, path: &Path) -> Result<(), LabError> {
         let text = serde_json::to_string_pretty(&self.to_json()).expect("serialisable");
@@ -210,12 +311,13 @@ impl GateFloorChoice {
     }
 }
 
-/// The metadata key that records how the floor was chosen (JSON, [`GateFloorChoice::to_json`]).
+/// The metadata key that records how the floors were chosen (JSON,
+/// [`GateFloorChoice::to_json`] without the per-joint sums of every row).
 pub const SELECTION_KEY: &str = "mocap.io.gate_floor.selection";
 
-/// Sweep the floors, choose one by the module's rule and, with `out`, write the model with
-/// it. Fails when no floor keeps every benchmark at or below its baseline (nothing is
-/// written then).
+/// Sweep the floors, choose one per joint by the module's rule, check the result and, with
+/// `out`, write the model with them. Fails when the model with the chosen floors is not at
+/// or below the baseline on every benchmark (nothing is written then).
 pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
     let model_bytes = std::fs::read(&options.model).map_err(|source| LabError::Io {
         path: options.model.clone(),
@@ -232,17 +334,16 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
             message: "is not a gated residual model (no `gate` output): it has no floor".into(),
         });
     }
-    if let Some(bad) = options.floors.iter().find(|f| !(0.0..1.0).contains(*f)) {
+    if let Some(bad) = options.floors.iter().find(|f| !(0.0..=1.0).contains(*f)) {
         return Err(LabError::Setting(format!(
-            "gate floor {bad} is not in [0, 1)"
+            "gate floor {bad} is not in [0, 1]"
         )));
     }
-    if options.floors.is_empty() || options.benchmarks.is_empty() {
-        return Err(LabError::Setting(
-            "give at least one floor and one benchmark".into(),
-        ));
+    if options.benchmarks.is_empty() {
+        return Err(LabError::Setting("give at least one benchmark".into()));
     }
     let mut floors = options.floors.clone();
+    floors.push(1.0);
     floors.sort_by(f64::total_cmp);
     floors.dedup();
 
@@ -251,85 +352,130 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
         .iter()
         .map(|dir| validation_trials(dir))
         .collect::<Result<_, _>>()?;
-
-    // The variants, one file per floor, in a scratch folder.
-    let scratch = scratch_dir()?;
-    let _cleanup = RemoveOnDrop(scratch.clone());
-    let mut variants = Vec::with_capacity(floors.len());
-    for &floor in &floors {
-        let bytes = floored(&model_bytes, floor, None, &options.model)?;
-        let path = scratch.join(format!("floor_{floor:.4}.onnx"));
-        std::fs::write(&path, bytes).map_err(|source| LabError::Io {
-            path: path.clone(),
-            action: "write",
-            source,
-        })?;
-        variants.push(path);
-    }
-
-    // Every (set, estimator) evaluation is independent: run them side by side.
-    let jobs: Vec<(usize, Option<usize>)> = (0..validation.len())
-        .flat_map(|set| {
-            std::iter::once((set, None)).chain((0..floors.len()).map(move |f| (set, Some(f))))
-        })
-        .collect();
+    let scratch = ScratchDir::create()?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.jobs.max(1))
         .build()
         .map_err(|e| LabError::Setting(format!("cannot start the worker threads: {e}")))?;
-    let scores: Vec<Score> = pool.install(|| {
-        jobs.par_iter()
-            .with_max_len(1)
-            .map(|&(set, variant)| {
-                let estimator = match variant {
-                    None => EstimatorChoice {
-                        kind: Some(EstimatorKind::Baseline),
-                        ..EstimatorChoice::default()
-                    },
-                    Some(f) => EstimatorChoice {
-                        kind: Some(EstimatorKind::EndToEnd),
-                        model: Some(variants[f].clone()),
-                        models_dir: None,
-                    },
-                };
-                score(&validation[set].2, &estimator, &validation[set].0)
-            })
-            .collect::<Result<_, _>>()
-    })?;
-    let score_of = |set: usize, variant: Option<usize>| {
-        let index = jobs
-            .iter()
-            .position(|&job| job == (set, variant))
-            .expect("every job was run");
-        scores[index]
-    };
 
+    // Every (set, floor) evaluation is independent: run them side by side. `None`: the
+    // baseline.
+    let variants: Vec<PathBuf> = floors
+        .iter()
+        .map(|floor| scratch.model(&model_bytes, &floor.to_string(), None, &options.model))
+        .collect::<Result<_, _>>()?;
+    let models: Vec<Option<&Path>> = std::iter::once(None)
+        .chain(variants.iter().map(|p| Some(p.as_path())))
+        .collect();
+    let scores = evaluate_grid(&pool, &validation, &models)?;
+    let joints = scores.names;
     let sets: Vec<ValidationSet> = validation
         .iter()
-        .enumerate()
-        .map(|(set, (dir, preset, files))| ValidationSet {
+        .zip(&scores.grid)
+        .map(|((dir, preset, files), row)| ValidationSet {
             dir: dir.clone(),
             preset: preset.clone(),
             trials: files.len(),
-            baseline: score_of(set, None),
+            baseline: row[0].clone(),
         })
         .collect();
     let rows: Vec<FloorRow> = floors
         .iter()
         .enumerate()
-        .map(|(f, &floor)| {
-            let scores = (0..sets.len()).map(|set| score_of(set, Some(f))).collect();
-            FloorRow::new(floor, scores, &sets)
+        .map(|(f, &floor)| FloorRow {
+            floor,
+            scores: scores.grid.iter().map(|row| row[f + 1].clone()).collect(),
         })
         .collect();
-    let chosen = select(&rows);
-    let choice = GateFloorChoice { sets, rows, chosen };
-    if let (Some(out), Some(floor)) = (&options.out, choice.chosen) {
-        let selection = choice.to_json().to_string();
-        let bytes = floored(&model_bytes, floor, Some(&selection), &options.model)?;
+    let chosen_floors = select(&sets, &rows);
+
+    // The model with the chosen floors, scored as it will ship.
+    let text = chosen_floors
+        .iter()
+        .map(f64::to_string)
+        .collect::<Vec<_>>()
+        .join(",");
+    let chosen_model = scratch.model(&model_bytes, &text, None, &options.model)?;
+    let chosen = evaluate_grid(&pool, &validation, &[Some(&chosen_model)])?;
+    let choice = GateFloorChoice {
+        joints,
+        sets,
+        rows,
+        floors: chosen_floors,
+        chosen: chosen
+            .grid
+            .into_iter()
+            .map(|mut row| row.remove(0))
+            .collect(),
+    };
+    if !choice.safe() {
+        return Err(LabError::Setting(format!(
+            "the model with the chosen floors ({text}) is worse than the baseline on a \
+             benchmark's validation trials; nothing written"
+        )));
+    }
+    if let Some(out) = &options.out {
+        let mut record = choice.to_json();
+        record.as_object_mut().expect("an object").remove("rows");
+        let bytes = floored(
+            &model_bytes,
+            &text,
+            Some(&record.to_string()),
+            &options.model,
+        )?;
         write_atomically(out, &bytes)?;
     }
     Ok(choice)
+}
+
+/// Scores of every model on every set: `grid[set][model]`, and the joint names.
+struct Grid {
+    names: Vec<String>,
+    grid: Vec<Vec<Score>>,
+}
+
+fn evaluate_grid(
+    pool: &rayon::ThreadPool,
+    sets: &[(PathBuf, String, Vec<PathBuf>)],
+    models: &[Option<&Path>],
+) -> Result<Grid, LabError> {
+    let jobs: Vec<(usize, usize)> = (0..sets.len())
+        .flat_map(|set| (0..models.len()).map(move |model| (set, model)))
+        .collect();
+    let reports: Vec<EvalReport> = pool.install(|| {
+        jobs.par_iter()
+            .with_max_len(1)
+            .map(|&(set, model)| {
+                let estimator = match models[model] {
+                    None => EstimatorChoice {
+                        kind: Some(EstimatorKind::Baseline),
+                        ..EstimatorChoice::default()
+                    },
+                    Some(path) => EstimatorChoice {
+                        kind: Some(EstimatorKind::EndToEnd),
+                        model: Some(path.to_path_buf()),
+                        models_dir: None,
+                    },
+                };
+                evaluate_files(&sets[set].2, &estimator)
+            })
+            .collect::<Result<_, _>>()
+    })?;
+    let names = reports[0]
+        .errors
+        .joints
+        .iter()
+        .map(|j| j.joint.clone())
+        .collect();
+    let mut grid: Vec<Vec<Score>> = vec![Vec::with_capacity(models.len()); sets.len()];
+    for (&(set, _), report) in jobs.iter().zip(&reports) {
+        let score = Score::from_report(report).ok_or_else(|| LabError::Input {
+            path: sets[set].0.clone(),
+            message: "no valid joint-frame in the validation trials".into(),
+        })?;
+        grid[set].push(score);
+    }
+    Ok(Grid { names, grid })
 }
 
 /// The validation trials of a benchmark folder, and its garment preset.
@@ -362,37 +508,24 @@ fn validation_trials(dir: &Path) -> Result<(PathBuf, String, Vec<PathBuf>), LabE
             files.push(file);
         }
     }
-    let preset = preset.unwrap_or_default();
     if files.is_empty() {
         return Err(LabError::Input {
             path: dir.to_path_buf(),
             message: "has no validation trials (`mocapd simulate --benchmark DIR --categories validation` makes them)".into(),
         });
     }
-    Ok((dir.to_path_buf(), preset, files))
+    Ok((dir.to_path_buf(), preset.unwrap_or_default(), files))
 }
 
-fn score(files: &[PathBuf], estimator: &EstimatorChoice, dir: &Path) -> Result<Score, LabError> {
-    let report = evaluate_files(files, estimator)?;
-    let overall = &report.errors.overall;
-    match (overall.euler_rmse_deg, overall.euler_mae_deg) {
-        (Some(rmse_deg), Some(mae_deg)) => Ok(Score { rmse_deg, mae_deg }),
-        _ => Err(LabError::Input {
-            path: dir.to_path_buf(),
-            message: "no valid joint-frame in the validation trials".into(),
-        }),
-    }
-}
-
-/// `model` with the gate floor `floor` (and the record of how it was chosen).
+/// `model` with the gate floors `floors` (metadata text) and the record of how they were
+/// chosen.
 fn floored(
     model: &[u8],
-    floor: f64,
+    floors: &str,
     selection: Option<&str>,
     path: &Path,
 ) -> Result<Vec<u8>, LabError> {
-    let floor = floor.to_string();
-    let mut entries = vec![(keys::GATE_FLOOR, floor.as_str())];
+    let mut entries = vec![(keys::GATE_FLOOR, floors)];
     entries.extend(selection.map(|s| (SELECTION_KEY, s)));
     with_metadata(model, &entries).map_err(|e| LabError::Input {
         path: path.to_path_buf(),
@@ -400,19 +533,42 @@ fn floored(
     })
 }
 
-fn scratch_dir() -> Result<PathBuf, LabError> {
-    let dir = std::env::temp_dir().join(format!("mocapd-gate-floor-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|source| LabError::Io {
-        path: dir.clone(),
-        action: "create",
-        source,
-    })?;
-    Ok(dir)
+/// A scratch folder for the model variants, removed when dropped.
+struct ScratchDir(PathBuf);
+
+impl ScratchDir {
+    fn create() -> Result<Self, LabError> {
+        let dir = std::env::temp_dir().join(format!("mocapd-gate-floor-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).map_err(|source| LabError::Io {
+            path: dir.clone(),
+            action: "create",
+            source,
+        })?;
+        Ok(Self(dir))
+    }
+
+    /// Writes `model` with the floors `floors` (metadata text) and returns its path.
+    fn model(
+        &self,
+        model: &[u8],
+        floors: &str,
+        selection: Option<&str>,
+        source: &Path,
+    ) -> Result<PathBuf, LabError> {
+        let path = self
+            .0
+            .join(format!("floor_{}.onnx", floors.replace(',', "_")));
+        let bytes = floored(model, floors, selection, source)?;
+        std::fs::write(&path, bytes).map_err(|source| LabError::Io {
+            path: path.clone(),
+            action: "write",
+            source,
+        })?;
+        Ok(path)
+    }
 }
 
-struct RemoveOnDrop(PathBuf);
-
-impl Drop for RemoveOnDrop {
+impl Drop for ScratchDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
     }
@@ -433,72 +589,119 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LabError> {
 mod tests {
     use super::*;
 
-    fn set(preset: &str, rmse_deg: f64, mae_deg: f64) -> ValidationSet {
+    /// A score with two joints; `(squared, absolute)` sums per joint over 10 frames each.
+    fn score(joints: [(f64, f64); 2]) -> Score {
+        let joints: Vec<JointSums> = joints
+            .iter()
+            .map(|&(squared, absolute)| JointSums {
+                squared,
+                absolute,
+                valid: 10,
+            })
+            .collect();
+        let n = 3.0 * 20.0;
+        Score {
+            rmse_deg: (joints.iter().map(|j| j.squared).sum::<f64>() / n).sqrt(),
+            mae_deg: joints.iter().map(|j| j.absolute).sum::<f64>() / n,
+            joints,
+        }
+    }
+
+    fn set(preset: &str, baseline: Score) -> ValidationSet {
         ValidationSet {
             dir: PathBuf::from(preset),
             preset: preset.into(),
             trials: 1,
-            baseline: Score { rmse_deg, mae_deg },
+            baseline,
         }
     }
 
-    fn row(floor: f64, scores: &[(f64, f64)], sets: &[ValidationSet]) -> FloorRow {
-        let scores = scores
-            .iter()
-            .map(|&(rmse_deg, mae_deg)| Score { rmse_deg, mae_deg })
-            .collect();
-        FloorRow::new(floor, scores, sets)
-    }
-
     #[test]
-    fn the_floor_is_the_best_one_that_is_never_worse_on_any_garment() {
-        let sets = [set("loose", 12.0, 9.0), set("tight", 8.0, 4.0)];
+    fn each_joint_gets_the_best_floor_that_is_never_worse_on_any_garment() {
+        let sets = [
+            set("loose", score([(1000.0, 200.0), (1000.0, 200.0)])),
+            set("tight", score([(100.0, 50.0), (100.0, 50.0)])),
+        ];
         let rows = [
-            // Best on loose, worse than the baseline on tight: not safe.
-            row(0.0, &[(9.0, 7.0), (8.4, 4.2)], &sets),
-            // Safe: ratios 0.8 and 1.0.
-            row(0.2, &[(9.6, 7.5), (8.0, 4.0)], &sets),
-            // Safe, better on tight, worse on loose: ratios 0.9 and 0.95.
-            row(0.4, &[(10.8, 8.0), (7.6, 3.9)], &sets),
-            // The RMSE is fine on tight but the MAE is not: not safe.
-            row(0.6, &[(9.0, 7.0), (7.0, 4.1)], &sets),
+            // Joint 0 much better on loose but worse on tight; joint 1 better on both.
+            FloorRow {
+                floor: 0.0,
+                scores: vec![
+                    score([(500.0, 150.0), (800.0, 180.0)]),
+                    score([(120.0, 52.0), (90.0, 45.0)]),
+                ],
+            },
+            // Joint 0 safe now; joint 1 still safe but gains less.
+            FloorRow {
+                floor: 0.3,
+                scores: vec![
+                    score([(700.0, 170.0), (900.0, 190.0)]),
+                    score([(100.0, 49.0), (95.0, 48.0)]),
+                ],
+            },
+            // Joint 0: the squared sum is fine on tight, the absolute one is not.
+            FloorRow {
+                floor: 0.5,
+                scores: vec![
+                    score([(600.0, 160.0), (950.0, 195.0)]),
+                    score([(99.0, 51.0), (99.0, 50.0)]),
+                ],
+            },
         ];
+        assert!(!rows[0].safe(&sets) && rows[1].safe(&sets) && !rows[2].safe(&sets));
+        assert_eq!(select(&sets, &rows), [0.3, 0.0]);
+        // No safe floor for joint 0: the baseline (1).
         assert_eq!(
-            rows.iter().map(|r| r.safe).collect::<Vec<_>>(),
-            [false, true, true, false]
+            select(&sets, &[rows[0].clone(), rows[2].clone()]),
+            [1.0, 0.0]
         );
-        assert!((rows[1].mean_rmse_ratio - 0.9).abs() < 1e-12);
-        assert_eq!(select(&rows), Some(0.2));
-        assert_eq!(select(&rows[2..]), Some(0.4));
-        // A tie goes to the lower floor (the smaller change to the model).
-        let tie = [row(0.5, &[(9.6, 7.5), (8.0, 4.0)], &sets), rows[1].clone()];
-        assert_eq!(select(&tie), Some(0.2));
-        // No safe floor: nothing is chosen.
-        assert_eq!(select(&[rows[0].clone(), rows[3].clone()]), None);
+        // A tie goes to the lower floor.
+        let tie = [
+            FloorRow {
+                floor: 0.6,
+                ..rows[1].clone()
+            },
+            rows[1].clone(),
+        ];
+        assert_eq!(select(&sets, &tie), [0.3, 0.3]);
     }
 
     #[test]
-    fn the_table_marks_the_chosen_floor_and_the_baseline() {
-        let sets = vec![set("loose", 12.0, 9.0)];
-        let rows = vec![
-            row(0.0, &[(13.0, 9.5)], &sets),
-            row(0.5, &[(11.0, 8.0)], &sets),
-        ];
+    fn the_table_shows_the_baseline_every_floor_and_the_chosen_floors() {
+        let sets = vec![set("loose", score([(1000.0, 200.0), (1000.0, 200.0)]))];
+        let rows = vec![FloorRow {
+            floor: 0.5,
+            scores: vec![score([(800.0, 180.0), (1200.0, 210.0)])],
+        }];
+        let floors = select(&sets, &rows);
+        assert_eq!(floors, [0.5, 1.0]);
         let choice = GateFloorChoice {
-            chosen: select(&rows),
+            joints: vec!["neck".into(), "l_knee".into()],
+            chosen: vec![score([(800.0, 180.0), (1000.0, 200.0)])],
+            floors,
             sets,
             rows,
         };
+        assert!(choice.safe());
         let table = choice.to_markdown();
-        assert!(table.contains("| baseline | 12.00 / 9.00 |"), "{table}");
         assert!(
-            table.contains("| **0.50** | 11.00 / 8.00 | 0.917 | yes |"),
+            table.contains("| baseline | 5.77 / 6.67 | 1.000 | yes |"),
+            "{table}"
+        );
+        // Pooled, floor 0.5 is no worse, but its second joint is: that joint keeps the baseline.
+        assert!(
+            table.contains("| 0.50 | 5.77 / 6.50 | 1.000 | yes |"),
             "{table}"
         );
         assert!(
-            table.contains("| 0.00 | 13.00 / 9.50 | 1.083 | no |"),
+            table.contains("| **per joint (chosen)** | 5.48 / 6.33 | 0.949 | yes |"),
             "{table}"
         );
-        assert_eq!(choice.to_json()["chosen"], 0.5);
+        assert!(
+            table.contains("floors per joint: neck 0.50, l_knee 1.00"),
+            "{table}"
+        );
+        assert_eq!(choice.floors_text(), "0.5,1");
+        assert_eq!(choice.to_json()["floors"], json!([0.5, 1.0]));
     }
 }

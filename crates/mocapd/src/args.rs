@@ -438,8 +438,11 @@ pub struct EvalArgs {
       --out models/e2e_default_13.onnx
 
 Only the validation trials of each benchmark are read (`mocapd simulate --benchmark DIR
---categories validation` makes just those). The rule: the model's RMSE and MAE at or below
-the baseline's on every benchmark, then the lowest mean RMSE / baseline RMSE.")]
+--categories validation` makes just those). The rule, per joint: the floors at which the
+joint's errors are at or below the baseline's on every benchmark (none: 1, the baseline),
+then the one with the lowest squared errors relative to the baseline's, summed over the
+benchmarks. The model with the chosen floors is checked at or below the baseline on every
+benchmark before it is written.")]
 pub struct GateFloorArgs {
     /// The gated residual end-to-end model.
     #[arg(long, value_name = "FILE.onnx")]
@@ -447,10 +450,11 @@ pub struct GateFloorArgs {
     /// A benchmark folder (one per garment preset; give it again for each).
     #[arg(long = "benchmark", value_name = "DIR", required = true)]
     pub benchmarks: Vec<PathBuf>,
-    /// Candidate floors, comma-separated, each in [0, 1) [default: 0 to 0.9 by 0.05].
+    /// Candidate floors, comma-separated, each in [0, 1]; 1 (the baseline) is always tried
+    /// [default: 0 to 0.9 by 0.05].
     #[arg(long, value_name = "LIST", value_delimiter = ',')]
     pub floors: Option<Vec<f64>>,
-    /// Write the model with the chosen floor here (may be --model itself).
+    /// Write the model with the chosen floors here (may be --model itself).
     #[arg(long, value_name = "FILE.onnx")]
     pub out: Option<PathBuf>,
     /// Also write the sweep as JSON (whether or not a floor was chosen).

@@ -100,16 +100,13 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             if let Some(path) = &args.json {
                 choice.write_json(path)?;
             }
-            match (choice.chosen, &args.out) {
-                (Some(floor), Some(out)) => {
-                    println!("chosen floor {floor}; wrote {}", out.display())
-                }
-                (Some(floor), None) => {
-                    println!("chosen floor {floor} (give --out to write the model)")
-                }
-                (None, _) => anyhow::bail!(
-                    "no floor keeps the model at or below the baseline on every benchmark's validation trials; nothing written"
+            match &args.out {
+                Some(out) => println!(
+                    "wrote {} with floors {}",
+                    out.display(),
+                    choice.floors_text()
                 ),
+                None => println!("give --out to write the model with these floors"),
             }
             Ok(ExitCode::SUCCESS)
         }

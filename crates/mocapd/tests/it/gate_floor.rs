@@ -1,7 +1,8 @@
 //! `mocapd gate-floor` on the validation trials of a planner benchmark: it reads only
 //! validation trials, its baseline and floor-0 figures are what `mocapd eval` gives on the
-//! same files, it chooses by the rule (never worse on any benchmark, then the best mean
-//! ratio), and the model it writes carries the floor and scores as the chosen row says.
+//! same files, it chooses each joint's floor by the rule (never worse on any benchmark,
+//! then the lowest relative squared error), and the model it writes carries the floors and
+//! scores as the sweep says, at or below the baseline.
 
 use std::path::Path;
 
@@ -95,61 +96,61 @@ fn the_gate_floor_is_chosen_by_the_rule_on_validation_trials_and_written_into_th
     let json = work.join("eval.json");
     let baseline = eval(&files, "baseline", None, &json);
     assert!(close(score(&set["baseline"]), baseline), "{set}");
-    let floors = sweep["floors"].as_array().unwrap();
-    let listed: Vec<f64> = floors
-        .iter()
-        .map(|f| f["floor"].as_f64().unwrap())
-        .collect();
-    assert_eq!(listed, [0.0, 0.5, 0.9], "ascending");
-    let as_shipped = eval(&files, "e2e", Some(Path::new(SHIPPED)), &json);
-    assert!(close(score(&floors[0]["scores"][0]), as_shipped));
-
-    // The rule, recomputed from the figures.
-    let safe: Vec<bool> = floors
-        .iter()
-        .map(|f| {
-            let (rmse, mae) = score(&f["scores"][0]);
-            rmse <= baseline.0 && mae <= baseline.1
-        })
-        .collect();
-    let expected = floors
-        .iter()
-        .zip(&safe)
-        .filter(|(_, safe)| **safe)
-        .map(|(f, _)| {
-            (
-                score(&f["scores"][0]).0 / baseline.0,
-                f["floor"].as_f64().unwrap(),
-            )
-        })
-        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
-        .map(|(_, floor)| floor);
-    assert_eq!(sweep["chosen"].as_f64(), expected, "{sweep}");
-    assert!(
-        stdout.contains("| floor |") && stdout.contains("| baseline |"),
-        "{stdout}"
+    let rows = sweep["rows"].as_array().unwrap();
+    let listed: Vec<f64> = rows.iter().map(|r| r["floor"].as_f64().unwrap()).collect();
+    assert_eq!(
+        listed,
+        [0.0, 0.5, 0.9, 1.0],
+        "ascending, with 1 (the baseline) added"
     );
+    let as_shipped = eval(&files, "e2e", Some(Path::new(SHIPPED)), &json);
+    assert!(close(score(&rows[0]["scores"][0]), as_shipped));
+    // A floor of 1 is the baseline exactly.
+    assert!(close(score(&rows[3]["scores"][0]), baseline));
 
-    match expected {
-        Some(floor) => {
-            assert!(output.status.success(), "{stderr}");
-            let row = floors
-                .iter()
-                .find(|f| f["floor"].as_f64() == Some(floor))
-                .unwrap();
-            let written = eval(&files, "e2e", Some(&out), &json);
-            assert!(close(written, score(&row["scores"][0])));
-            assert!(
-                stdout.contains(&format!("chosen floor {floor}")),
-                "{stdout}"
-            );
-        }
-        None => {
-            assert_eq!(output.status.code(), Some(1), "{stderr}");
-            assert!(stderr.contains("no floor keeps the model"), "{stderr}");
-            assert!(!out.exists(), "nothing written without a safe floor");
-        }
-    }
+    // The rule, recomputed per joint from the sums.
+    let sums = |s: &Value, joint: usize| {
+        let j = &s["joints"][joint];
+        (
+            j["squared"].as_f64().unwrap(),
+            j["absolute"].as_f64().unwrap(),
+        )
+    };
+    let base = &set["baseline"];
+    let base_total: f64 = (0..12).map(|j| sums(base, j).0).sum();
+    let expected: Vec<f64> = (0..12)
+        .map(|joint| {
+            let b = sums(base, joint);
+            rows.iter()
+                .filter(|r| {
+                    let m = sums(&r["scores"][0], joint);
+                    m.0 <= b.0 && m.1 <= b.1
+                })
+                .map(|r| {
+                    (
+                        sums(&r["scores"][0], joint).0 / base_total,
+                        r["floor"].as_f64().unwrap(),
+                    )
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
+                .map_or(1.0, |(_, floor)| floor)
+        })
+        .collect();
+    let chosen: Vec<f64> = sweep["floors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_f64().unwrap())
+        .collect();
+    assert_eq!(chosen, expected, "{sweep}");
+    assert!(stdout.contains("| **per joint (chosen)** |"), "{stdout}");
+
+    // The written model scores as the sweep says, at or below the baseline.
+    assert!(output.status.success(), "{stderr}");
+    assert_eq!(sweep["safe"], true);
+    let written = eval(&files, "e2e", Some(&out), &json);
+    assert!(close(written, score(&sweep["chosen"][0])));
+    assert!(written.0 <= baseline.0 && written.1 <= baseline.1);
 }
 
 #[test]
@@ -165,8 +166,8 @@ fn gate_floor_refuses_what_it_cannot_use_in_one_line() {
             "not a gated residual model",
         ),
         (
-            vec!["--model", SHIPPED, "--benchmark", ".", "--floors", "1"],
-            "not in [0, 1)",
+            vec!["--model", SHIPPED, "--benchmark", ".", "--floors", "1.5"],
+            "not in [0, 1]",
         ),
         (
             vec!["--model", SHIPPED, "--benchmark", work.to_str().unwrap()],

@@ -17,7 +17,7 @@ use crate::frame::{EstimatorInput, JointEstimate};
 ///   of joint `j` as Euler `[z, y, x]` rad;
 /// - **residual** (output kind `joint_residual`): output `j` is a rotation vector `r_j`
 ///   (rad, child frame) and, with a gate, `c_j` a logit, and the joint is
-///   `q_baseline_j · exp(g_j · r_j)`, `g_j = σ(c_j)` above the model's gate floor
+///   `q_baseline_j · exp(g_j · r_j)`, `g_j = σ(c_j)` above the joint's gate floor
 ///   (`mocap_infer::gate_gain`, `mocap_infer::residual_rotation`) — the
 ///   baseline this estimator computes for fallback anyway. A zero output, or a closed gate,
 ///   is the baseline exactly; the gate is the network's per-joint confidence, trained on
@@ -28,8 +28,8 @@ use crate::frame::{EstimatorInput, JointEstimate};
 pub struct EndToEnd {
     core: LearnedCore,
     residual: bool,
-    /// The model's gate floor (`mocap_infer::keys::GATE_FLOOR`).
-    gate_floor: f64,
+    /// The model's gate floor per joint (`mocap_infer::keys::GATE_FLOOR`).
+    gate_floors: Vec<f64>,
 }
 
 impl EndToEnd {
@@ -37,11 +37,12 @@ impl EndToEnd {
     /// metadata does not match the features the pipeline produces for it.
     pub fn from_model(model: ModelBytes<'_>, skeleton: &Skeleton) -> Result<Self, LearnedError> {
         let core = LearnedCore::load(model, skeleton, OutputKind::Joints)?;
-        let io = core.model.io();
+        let residual = core.model.io().residual;
+        let gate_floors = core.model.metadata().gate_floors.clone();
         Ok(Self {
             core,
-            residual: io.residual,
-            gate_floor: io.gate_floor,
+            residual,
+            gate_floors,
         })
     }
 
@@ -63,7 +64,8 @@ impl EndToEnd {
             self.core
                 .gate
                 .iter()
-                .map(|&c| gate_gain(Some(f64::from(c)), self.gate_floor))
+                .zip(&self.gate_floors)
+                .map(|(&c, &floor)| gate_gain(Some(f64::from(c)), floor))
         })
     }
 
@@ -79,7 +81,8 @@ impl EndToEnd {
                 Some(_) => return None,
                 None => None,
             };
-            residual_rotation(&baseline, zyx, gate_gain(logit, self.gate_floor))
+            let floor = self.gate_floors.get(joint).copied().unwrap_or(0.0);
+            residual_rotation(&baseline, zyx, gate_gain(logit, floor))
         } else {
             rotation_from_euler_zyx(zyx)
         };
