@@ -26,9 +26,10 @@ pub mod keys {
     pub const OUTPUT_KIND: &str = "mocap.output_kind";
     /// `joint_logit` when the graph has the per-joint confidence output `gate`.
     pub const GATE: &str = "mocap.io.gate";
-    /// The gate floors (with a gate only; absent: 0): one decimal in [0, 1] for every
-    /// joint, or one per joint, comma-separated, in joint order. Below its floor a joint's
-    /// correction is left out (`crate::gate_gain`). Chosen on validation trials after
+    /// The gate floors (absent: 0): one decimal in [0, 1] for every joint, or one per
+    /// joint, comma-separated, in joint order. Below its floor a joint's correction is left
+    /// out (`crate::gate_gain`); at 1 the joint is the baseline's. A model without a gate
+    /// takes 0 (its answer) or 1 (the baseline) only. Chosen on validation trials after
     /// training (`mocapd gate-floor`), never on a test split.
     pub const GATE_FLOOR: &str = "mocap.io.gate_floor";
     /// `q_parent_child_wxyz` when the graph takes the baseline's joint rotations as input
@@ -148,7 +149,8 @@ pub struct ModelMetadata {
     /// Extra inputs and outputs, and how joints outputs compose with the baseline.
     pub io: ModelIo,
     /// The gate floor of every joint, in joint order ([`keys::GATE_FLOOR`]; all 0 without
-    /// the key, empty without a gate): the gain is `crate::gate_gain(logit, floor)`.
+    /// the key): the gain is `crate::gate_gain(logit, floor)`; a joint at 1 is the
+    /// baseline's, with or without a gate.
     pub gate_floors: Vec<f64>,
     /// Hash of the training data set's manifest.
     pub manifest_hash: String,
@@ -222,11 +224,7 @@ impl ModelMetadata {
         }
         let joints = spec.skeleton().joints().len();
         let gate_floors = match properties.get(keys::GATE_FLOOR) {
-            None if gate => vec![0.0; joints],
-            None => Vec::new(),
-            Some(text) if !gate => {
-                return Err(bad(keys::GATE_FLOOR, text, "a floor needs a gate".into()));
-            }
+            None => vec![0.0; joints],
             Some(text) => {
                 let floors: Option<Vec<f64>> = text
                     .split(',')
@@ -237,7 +235,7 @@ impl ModelMetadata {
                             .filter(|f| (0.0..=1.0).contains(f))
                     })
                     .collect();
-                match floors {
+                let floors = match floors {
                     Some(f) if f.len() == 1 => vec![f[0]; joints],
                     Some(f) if f.len() == joints => f,
                     Some(f) => {
@@ -248,7 +246,14 @@ impl ModelMetadata {
                         let reason = "not numbers in [0, 1], comma-separated".into();
                         return Err(bad(keys::GATE_FLOOR, text, reason));
                     }
+                };
+                if !gate && floors.iter().any(|&f| f != 0.0 && f != 1.0) {
+                    let reason = "a model without a gate takes floors 0 (its answer) or 1 \
+                                  (the baseline) only"
+                        .into();
+                    return Err(bad(keys::GATE_FLOOR, text, reason));
                 }
+                floors
             }
         };
         let baseline_input = flag(keys::BASELINE_INPUT, names::Q_PARENT_CHILD_WXYZ)?;
@@ -685,7 +690,11 @@ mod tests {
         assert_eq!(metadata.gate_floors[..3], [0.0, 0.1, 0.2]);
         assert_eq!(metadata.gate_floors[10..], [1.0, 0.05]);
         let before = OnnxModel::metadata_from_bytes(&original).unwrap();
-        assert_eq!(metadata.properties.len(), before.properties.len() + 2);
+        let added = [keys::GATE_FLOOR, "x.new"]
+            .iter()
+            .filter(|k| !before.properties.contains_key(**k))
+            .count();
+        assert_eq!(metadata.properties.len(), before.properties.len() + added);
 
         // The graph is the same graph: the same answers, bit for bit.
         let spec = before.spec.clone();
@@ -704,7 +713,7 @@ mod tests {
     }
 
     #[test]
-    fn a_gate_floor_out_of_range_or_without_a_gate_is_refused() {
+    fn a_gate_floor_out_of_range_or_between_0_and_1_without_a_gate_is_refused() {
         let gated = std::fs::read(SHIPPED_GATED).unwrap();
         for bad in ["1.5", "-0.1", "NaN", "half", "0.1,,0.2"] {
             let bytes = with_metadata(&gated, &[(keys::GATE_FLOOR, bad)]).unwrap();
@@ -730,6 +739,16 @@ mod tests {
         let error = OnnxModel::metadata_from_bytes(&bytes)
             .unwrap_err()
             .to_string();
-        assert!(error.contains("a floor needs a gate"), "{error}");
+        assert!(
+            error.contains("takes floors 0 (its answer) or 1"),
+            "{error}"
+        );
+        let mask = "0,1,0,0,0,0,0,0,0,0,0,1";
+        let bytes = with_metadata(&ungated, &[(keys::GATE_FLOOR, mask)]).unwrap();
+        let metadata = OnnxModel::metadata_from_bytes(&bytes).unwrap();
+        assert_eq!(
+            (metadata.gate_floors[1], metadata.gate_floors[2]),
+            (1.0, 0.0)
+        );
     }
 }

@@ -1,5 +1,4 @@
-//! `mocapd gate-floor`: the gate floors of a gated residual end-to-end model, one per
-//! joint, chosen on the validation trials of every garment preset, never on a test trial,
+//! `mocapd gate-floor`: the gate floors of a learned model, one per joint, chosen on the validation trials of every garment preset, never on a test trial,
 //! and written into the model that ships.
 //!
 //! A gated model answers `q_baseline · exp(g · r)` per joint with `g = σ(c)` its
@@ -12,14 +11,21 @@
 //!
 //! 1. score the baseline and the model at every candidate floor on each benchmark's
 //!    validation trials (held-out subjects and performers; the planner's `validation`
-//!    category), per joint: the sums of squared and of absolute Euler errors;
-//! 2. for each joint keep the floors at which both sums are at or below the baseline's on
-//!    *every* benchmark (none kept: the floor is 1, the baseline);
-//! 3. of those, take the one with the lowest `Σ_benchmarks SSE_joint / SSE_baseline,all
-//!    joints` (each garment weighs the same, whatever its scale; the sum over joints of this
-//!    is the mean of `MSE_model / MSE_baseline`), the lowest floor on a tie.
+//!    category), one set per garment and motion source (patterns, daily activities,
+//!    arbitrary motion, CMU clips: the test categories differ by source, so the check
+//!    does too), per joint: the sums of squared and of absolute Euler errors;
+//! 2. for each joint keep the floors at which both sums are at or below the baseline's in
+//!    *every* set (none kept: the floor is 1, the baseline);
+//! 3. of those, take the one with the lowest `Σ_garments SSE_joint / SSE_baseline,all
+//!    joints` over each garment's pooled validation trials (each garment weighs the same,
+//!    whatever its scale; the sum over joints of this is the mean of `MSE_model /
+//!    MSE_baseline`), the lowest floor on a tie.
 //!
-//! Because every joint is at or below the baseline on every benchmark, so is the pooled
+//! A model without a gate (the hybrid, an absolute end-to-end model) has two floors per
+//! joint: 0, its answer, and 1, the baseline's; the same rule then says which joints the
+//! model answers.
+//!
+//! Because every joint is at or below the baseline in every set, so is each set's pooled
 //! RMSE and MAE; the command checks this on the model it writes, and refuses to write a
 //! model that is not.
 
@@ -134,8 +140,10 @@ pub struct ValidationSet {
     pub dir: PathBuf,
     /// Its garment preset (from the trials' metadata).
     pub preset: String,
-    /// Validation trials scored.
-    pub trials: usize,
+    /// The motion source of its trials (`pattern`, `daily`, `arbitrary`, `cmu`).
+    pub source: String,
+    /// Its validation trials.
+    pub files: Vec<PathBuf>,
     /// The rotation chain (Eq. 2 with the calibration) on them.
     pub baseline: Score,
 }
@@ -184,11 +192,19 @@ pub struct GateFloorChoice {
     pub chosen: Vec<Score>,
 }
 
-/// Rules 2 and 3: per joint, the safe floor with the lowest sum over the sets of the
-/// joint's squared errors relative to the baseline's over all joints; 1 (the baseline)
-/// where no floor is safe.
+/// Rules 2 and 3: per joint, the floor that is safe in every set with the lowest sum over
+/// the garments of the joint's squared errors relative to the baseline's over all joints;
+/// 1 (the baseline) where no floor is safe.
 pub fn select(sets: &[ValidationSet], rows: &[FloorRow]) -> Vec<f64> {
     let joints = sets.first().map_or(0, |s| s.baseline.joints.len());
+    // Each set's share of its garment's pooled baseline squared error.
+    let garment_total = |preset: &str| -> f64 {
+        sets.iter()
+            .filter(|s| s.preset == preset)
+            .map(|s| s.baseline.squared_total())
+            .sum()
+    };
+    let totals: Vec<f64> = sets.iter().map(|s| garment_total(&s.preset)).collect();
     (0..joints)
         .map(|joint| {
             rows.iter()
@@ -202,8 +218,8 @@ pub fn select(sets: &[ValidationSet], rows: &[FloorRow]) -> Vec<f64> {
                     let cost: f64 = row
                         .scores
                         .iter()
-                        .zip(sets)
-                        .map(|(s, set)| s.joints[joint].squared / set.baseline.squared_total())
+                        .zip(&totals)
+                        .map(|(s, total)| s.joints[joint].squared / total)
                         .sum();
                     (cost, row.floor)
                 })
@@ -234,7 +250,7 @@ impl GateFloorChoice {
         let mut text = String::from("| floor |");
         let mut rule = String::from("|---|");
         for set in &self.sets {
-            text += &format!(" {} RMSE / MAE (°) |", set.preset);
+            text += &format!(" {} · {} RMSE / MAE (°) |", set.preset, set.source);
             rule += "---|";
         }
         text += " mean RMSE / baseline | never worse |\n";
@@ -290,7 +306,10 @@ impl GateFloorChoice {
             "sets": self.sets.iter().map(|set| json!({
                 "benchmark": set.dir.file_name().map(|n| n.to_string_lossy().into_owned()),
                 "preset": set.preset,
-                "trials": set.trials,
+                "source": set.source,
+                "files": set.files.iter()
+                    .map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
+                    .collect::<Vec<_>>(),
                 "baseline": set.baseline.to_json(),
             })).collect::<Vec<_>>(),
             "rows": self.rows.iter().map(|row| json!({
@@ -328,12 +347,10 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
         path: options.model.clone(),
         message: e.to_string(),
     })?;
-    if !metadata.io.gate {
-        return Err(LabError::Input {
-            path: options.model.clone(),
-            message: "is not a gated residual model (no `gate` output): it has no floor".into(),
-        });
-    }
+    let kind = match metadata.output_kind {
+        mocap_infer::OutputKind::Displacement => EstimatorKind::Hybrid,
+        mocap_infer::OutputKind::Joints => EstimatorKind::EndToEnd,
+    };
     if let Some(bad) = options.floors.iter().find(|f| !(0.0..=1.0).contains(*f)) {
         return Err(LabError::Setting(format!(
             "gate floor {bad} is not in [0, 1]"
@@ -342,16 +359,20 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
     if options.benchmarks.is_empty() {
         return Err(LabError::Setting("give at least one benchmark".into()));
     }
-    let mut floors = options.floors.clone();
+    // Without a gate a joint is either the model's or the baseline's.
+    let mut floors = if metadata.io.gate {
+        options.floors.clone()
+    } else {
+        vec![0.0]
+    };
     floors.push(1.0);
     floors.sort_by(f64::total_cmp);
     floors.dedup();
 
-    let validation: Vec<(PathBuf, String, Vec<PathBuf>)> = options
-        .benchmarks
-        .iter()
-        .map(|dir| validation_trials(dir))
-        .collect::<Result<_, _>>()?;
+    let mut validation: Vec<ValidationFiles> = Vec::new();
+    for dir in &options.benchmarks {
+        validation.extend(validation_trials(dir)?);
+    }
     let scratch = ScratchDir::create()?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.jobs.max(1))
@@ -367,15 +388,16 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
     let models: Vec<Option<&Path>> = std::iter::once(None)
         .chain(variants.iter().map(|p| Some(p.as_path())))
         .collect();
-    let scores = evaluate_grid(&pool, &validation, &models)?;
+    let scores = evaluate_grid(&pool, &validation, &models, kind)?;
     let joints = scores.names;
     let sets: Vec<ValidationSet> = validation
         .iter()
         .zip(&scores.grid)
-        .map(|((dir, preset, files), row)| ValidationSet {
-            dir: dir.clone(),
-            preset: preset.clone(),
-            trials: files.len(),
+        .map(|(set, row)| ValidationSet {
+            dir: set.dir.clone(),
+            preset: set.preset.clone(),
+            source: set.source.clone(),
+            files: set.files.clone(),
             baseline: row[0].clone(),
         })
         .collect();
@@ -396,7 +418,7 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
         .collect::<Vec<_>>()
         .join(",");
     let chosen_model = scratch.model(&model_bytes, &text, None, &options.model)?;
-    let chosen = evaluate_grid(&pool, &validation, &[Some(&chosen_model)])?;
+    let chosen = evaluate_grid(&pool, &validation, &[Some(&chosen_model)], kind)?;
     let choice = GateFloorChoice {
         joints,
         sets,
@@ -436,8 +458,9 @@ struct Grid {
 
 fn evaluate_grid(
     pool: &rayon::ThreadPool,
-    sets: &[(PathBuf, String, Vec<PathBuf>)],
+    sets: &[ValidationFiles],
     models: &[Option<&Path>],
+    kind: EstimatorKind,
 ) -> Result<Grid, LabError> {
     let jobs: Vec<(usize, usize)> = (0..sets.len())
         .flat_map(|set| (0..models.len()).map(move |model| (set, model)))
@@ -452,12 +475,12 @@ fn evaluate_grid(
                         ..EstimatorChoice::default()
                     },
                     Some(path) => EstimatorChoice {
-                        kind: Some(EstimatorKind::EndToEnd),
+                        kind: Some(kind),
                         model: Some(path.to_path_buf()),
                         models_dir: None,
                     },
                 };
-                evaluate_files(&sets[set].2, &estimator)
+                evaluate_files(&sets[set].files, &estimator)
             })
             .collect::<Result<_, _>>()
     })?;
@@ -470,7 +493,7 @@ fn evaluate_grid(
     let mut grid: Vec<Vec<Score>> = vec![Vec::with_capacity(models.len()); sets.len()];
     for (&(set, _), report) in jobs.iter().zip(&reports) {
         let score = Score::from_report(report).ok_or_else(|| LabError::Input {
-            path: sets[set].0.clone(),
+            path: sets[set].dir.clone(),
             message: "no valid joint-frame in the validation trials".into(),
         })?;
         grid[set].push(score);
@@ -478,20 +501,29 @@ fn evaluate_grid(
     Ok(Grid { names, grid })
 }
 
-/// The validation trials of a benchmark folder, and its garment preset.
-fn validation_trials(dir: &Path) -> Result<(PathBuf, String, Vec<PathBuf>), LabError> {
-    let mut files = Vec::new();
+/// One benchmark's validation trials of one motion source.
+struct ValidationFiles {
+    dir: PathBuf,
+    preset: String,
+    source: String,
+    files: Vec<PathBuf>,
+}
+
+/// The validation trials of a benchmark folder, by motion source (in name order).
+fn validation_trials(dir: &Path) -> Result<Vec<ValidationFiles>, LabError> {
+    let mut by_source: std::collections::BTreeMap<String, Vec<PathBuf>> = Default::default();
     let mut preset: Option<String> = None;
     for file in expand_inputs(&[dir.to_path_buf()])? {
         let (info, recorded) = trial_info(&file)?;
-        if !recorded {
+        let source = info.metadata.get("source").filter(|_| recorded).cloned();
+        let Some(source) = source else {
             return Err(LabError::Input {
                 path: file,
-                message: "records no split: only a benchmark of the planner (`mocapd simulate \
-                          --benchmark`) has validation trials"
+                message: "records no split or source: only a benchmark of the planner \
+                          (`mocapd simulate --benchmark`) has validation trials"
                     .into(),
             });
-        }
+        };
         match &preset {
             Some(first) if *first != info.preset => {
                 return Err(LabError::Input {
@@ -505,16 +537,25 @@ fn validation_trials(dir: &Path) -> Result<(PathBuf, String, Vec<PathBuf>), LabE
             _ => preset = Some(info.preset.clone()),
         }
         if info.split == Split::Validation {
-            files.push(file);
+            by_source.entry(source).or_default().push(file);
         }
     }
-    if files.is_empty() {
+    if by_source.is_empty() {
         return Err(LabError::Input {
             path: dir.to_path_buf(),
             message: "has no validation trials (`mocapd simulate --benchmark DIR --categories validation` makes them)".into(),
         });
     }
-    Ok((dir.to_path_buf(), preset.unwrap_or_default(), files))
+    let preset = preset.unwrap_or_default();
+    Ok(by_source
+        .into_iter()
+        .map(|(source, files)| ValidationFiles {
+            dir: dir.to_path_buf(),
+            preset: preset.clone(),
+            source,
+            files,
+        })
+        .collect())
 }
 
 /// `model` with the gate floors `floors` (metadata text) and the record of how they were
@@ -611,7 +652,8 @@ mod tests {
         ValidationSet {
             dir: PathBuf::from(preset),
             preset: preset.into(),
-            trials: 1,
+            source: "pattern".into(),
+            files: Vec::new(),
             baseline,
         }
     }

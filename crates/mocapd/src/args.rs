@@ -444,7 +444,8 @@ then the one with the lowest squared errors relative to the baseline's, summed o
 benchmarks. The model with the chosen floors is checked at or below the baseline on every
 benchmark before it is written.")]
 pub struct GateFloorArgs {
-    /// The gated residual end-to-end model.
+    /// The model: gated (floors from --floors), or without a gate (hybrid, absolute
+    /// end-to-end: per joint the model or the baseline).
     #[arg(long, value_name = "FILE.onnx")]
     pub model: PathBuf,
     /// A benchmark folder (one per garment preset; give it again for each).

@@ -69,6 +69,12 @@ fn the_gate_floor_is_chosen_by_the_rule_on_validation_trials_and_written_into_th
     std::fs::remove_file(bench.join("manifest.json")).unwrap();
     run_and_interrupt_with(&bench, 0, &["--categories", "test_subjects"]);
     let work = scratch_dir("gate-floor-out");
+    // The shipped model carries floors already: this copy has none (every floor 0).
+    let unfloored = work.join("unfloored.onnx");
+    let bytes = std::fs::read(SHIPPED).unwrap();
+    let bytes =
+        mocap_infer::with_metadata(&bytes, &[(mocap_infer::keys::GATE_FLOOR, "0")]).unwrap();
+    std::fs::write(&unfloored, bytes).unwrap();
     let out = work.join("floored.onnx");
     let sweep = work.join("sweep.json");
     let output = mocapd(&[
@@ -88,27 +94,42 @@ fn the_gate_floor_is_chosen_by_the_rule_on_validation_trials_and_written_into_th
     let stderr = String::from_utf8_lossy(&output.stderr);
     let sweep = read_json(&sweep);
 
-    let set = &sweep["sets"][0];
-    assert_eq!(set["trials"].as_u64().unwrap() as usize, files.len());
-    assert_eq!(set["preset"], "tight");
+    // One set per motion source, together exactly the validation trials.
+    let sets = sweep["sets"].as_array().unwrap();
+    let set_files = |set: &Value| -> Vec<String> {
+        set["files"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| bench.join(f.as_str().unwrap()).display().to_string())
+            .collect()
+    };
+    let mut listed: Vec<String> = sets.iter().flat_map(set_files).collect();
+    listed.sort();
+    let mut expected_files = files.clone();
+    expected_files.sort();
+    assert_eq!(listed, expected_files);
+    assert!(sets.iter().all(|s| s["preset"] == "tight"));
 
     // The same figures as `mocapd eval` on the same files.
     let json = work.join("eval.json");
-    let baseline = eval(&files, "baseline", None, &json);
-    assert!(close(score(&set["baseline"]), baseline), "{set}");
     let rows = sweep["rows"].as_array().unwrap();
-    let listed: Vec<f64> = rows.iter().map(|r| r["floor"].as_f64().unwrap()).collect();
+    let floors: Vec<f64> = rows.iter().map(|r| r["floor"].as_f64().unwrap()).collect();
     assert_eq!(
-        listed,
+        floors,
         [0.0, 0.5, 0.9, 1.0],
         "ascending, with 1 (the baseline) added"
     );
-    let as_shipped = eval(&files, "e2e", Some(Path::new(SHIPPED)), &json);
-    assert!(close(score(&rows[0]["scores"][0]), as_shipped));
-    // A floor of 1 is the baseline exactly.
-    assert!(close(score(&rows[3]["scores"][0]), baseline));
+    for (k, set) in sets.iter().enumerate() {
+        let baseline = eval(&set_files(set), "baseline", None, &json);
+        assert!(close(score(&set["baseline"]), baseline), "{set}");
+        let as_trained = eval(&set_files(set), "e2e", Some(&unfloored), &json);
+        assert!(close(score(&rows[0]["scores"][k]), as_trained));
+        // A floor of 1 is the baseline exactly.
+        assert!(close(score(&rows[3]["scores"][k]), baseline));
+    }
 
-    // The rule, recomputed per joint from the sums.
+    // The rule, recomputed per joint from the sums (one garment: its pooled baseline).
     let sums = |s: &Value, joint: usize| {
         let j = &s["joints"][joint];
         (
@@ -116,21 +137,24 @@ fn the_gate_floor_is_chosen_by_the_rule_on_validation_trials_and_written_into_th
             j["absolute"].as_f64().unwrap(),
         )
     };
-    let base = &set["baseline"];
-    let base_total: f64 = (0..12).map(|j| sums(base, j).0).sum();
+    let base_total: f64 = sets
+        .iter()
+        .map(|set| (0..12).map(|j| sums(&set["baseline"], j).0).sum::<f64>())
+        .sum();
     let expected: Vec<f64> = (0..12)
         .map(|joint| {
-            let b = sums(base, joint);
             rows.iter()
                 .filter(|r| {
-                    let m = sums(&r["scores"][0], joint);
-                    m.0 <= b.0 && m.1 <= b.1
+                    sets.iter().enumerate().all(|(k, set)| {
+                        let (m, b) = (sums(&r["scores"][k], joint), sums(&set["baseline"], joint));
+                        m.0 <= b.0 && m.1 <= b.1
+                    })
                 })
                 .map(|r| {
-                    (
-                        sums(&r["scores"][0], joint).0 / base_total,
-                        r["floor"].as_f64().unwrap(),
-                    )
+                    let cost: f64 = (0..sets.len())
+                        .map(|k| sums(&r["scores"][k], joint).0 / base_total)
+                        .sum();
+                    (cost, r["floor"].as_f64().unwrap())
                 })
                 .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
                 .map_or(1.0, |(_, floor)| floor)
@@ -145,25 +169,73 @@ fn the_gate_floor_is_chosen_by_the_rule_on_validation_trials_and_written_into_th
     assert_eq!(chosen, expected, "{sweep}");
     assert!(stdout.contains("| **per joint (chosen)** |"), "{stdout}");
 
-    // The written model scores as the sweep says, at or below the baseline.
+    // The written model scores as the sweep says, at or below the baseline in every set.
     assert!(output.status.success(), "{stderr}");
     assert_eq!(sweep["safe"], true);
-    let written = eval(&files, "e2e", Some(&out), &json);
-    assert!(close(written, score(&sweep["chosen"][0])));
-    assert!(written.0 <= baseline.0 && written.1 <= baseline.1);
+    for (k, set) in sets.iter().enumerate() {
+        let written = eval(&set_files(set), "e2e", Some(&out), &json);
+        assert!(close(written, score(&sweep["chosen"][k])));
+        let baseline = score(&set["baseline"]);
+        assert!(written.0 <= baseline.0 && written.1 <= baseline.1);
+    }
+
+    // A model without a gate: per joint, its answer (0) or the baseline's (1).
+    let hybrid = work.join("hybrid_unfloored.onnx");
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/hybrid_default_13.onnx"
+    ))
+    .unwrap();
+    let bytes =
+        mocap_infer::with_metadata(&bytes, &[(mocap_infer::keys::GATE_FLOOR, "0")]).unwrap();
+    std::fs::write(&hybrid, bytes).unwrap();
+    let hybrid_out = work.join("hybrid.onnx");
+    let sweep_path = work.join("hybrid.json");
+    mocapd_ok(&[
+        "gate-floor",
+        "--model",
+        hybrid.to_str().unwrap(),
+        "--benchmark",
+        bench.to_str().unwrap(),
+        "--out",
+        hybrid_out.to_str().unwrap(),
+        "--json",
+        sweep_path.to_str().unwrap(),
+    ]);
+    let sweep = read_json(&sweep_path);
+    let rows: Vec<f64> = sweep["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["floor"].as_f64().unwrap())
+        .collect();
+    assert_eq!(rows, [0.0, 1.0]);
+    assert!(
+        sweep["floors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|f| f == 0.0 || f == 1.0)
+    );
+    let sets = sweep["sets"].as_array().unwrap();
+    for (k, set) in sets.iter().enumerate() {
+        let as_trained = eval(&set_files(set), "hybrid", Some(&hybrid), &json);
+        assert!(close(score(&sweep["rows"][0]["scores"][k]), as_trained));
+        let written = eval(&set_files(set), "hybrid", Some(&hybrid_out), &json);
+        assert!(close(written, score(&sweep["chosen"][k])));
+        let baseline = score(&set["baseline"]);
+        assert!(written.0 <= baseline.0 && written.1 <= baseline.1);
+    }
 }
 
 #[test]
 fn gate_floor_refuses_what_it_cannot_use_in_one_line() {
     let work = scratch_dir("gate-floor-refusals");
-    let ungated = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../models/hybrid_default_13.onnx"
-    );
+    let missing = work.join("missing.onnx");
     for (args, expected) in [
         (
-            vec!["--model", ungated, "--benchmark", "."],
-            "not a gated residual model",
+            vec!["--model", missing.to_str().unwrap(), "--benchmark", "."],
+            "missing.onnx",
         ),
         (
             vec!["--model", SHIPPED, "--benchmark", ".", "--floors", "1.5"],

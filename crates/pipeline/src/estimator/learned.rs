@@ -194,6 +194,9 @@ struct LearnedCore {
     stale: Vec<usize>,
     /// Per joint: (parent, child) segment.
     joint_segments: Vec<(usize, usize)>,
+    /// Per joint: whether the model leaves it to the baseline (its gate floor is 1, chosen
+    /// on validation trials by `mocapd gate-floor`).
+    baseline_joints: Vec<bool>,
     /// Per segment: whether one of its spec IMUs is stale this frame.
     segment_stale: Vec<bool>,
     baseline: Baseline,
@@ -242,8 +245,13 @@ impl LearnedCore {
         let window = ContextWindow::for_spec(&spec);
         let features = FrameFeatures::new(spec, skeleton)?;
         let joint_segments = skeleton.joints().map(|j| (j.parent, j.child)).collect();
+        let floors = &model.metadata().gate_floors;
+        let baseline_joints = (0..joints)
+            .map(|j| floors.get(j).is_some_and(|&f| f >= 1.0))
+            .collect();
         Ok(Self {
             model,
+            baseline_joints,
             stale: vec![0; features.spec().imu_count()],
             segment_stale: vec![false; skeleton.segment_count()],
             window,
@@ -340,7 +348,7 @@ impl LearnedCore {
     /// Whether joint `joint` may use the network's estimate this frame.
     fn joint_trusted(&self, joint: usize) -> bool {
         let (parent, child) = self.joint_segments[joint];
-        !(self.segment_stale[parent] || self.segment_stale[child])
+        !(self.segment_stale[parent] || self.segment_stale[child] || self.baseline_joints[joint])
     }
 
     /// The baseline's estimate of `joint`, flagged as a fallback.
