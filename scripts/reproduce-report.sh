@@ -50,13 +50,35 @@ train() { # KIND DATASET NAME ARGS...
     grep -E "^validation" "$WORK/train_${name//\//_}.log" | sed "s|^|$name |"
 }
 train e2e ds_mixed e2e_default_13 --form gated --epochs 12 --patience 3 --input-noise 0.3 --weight-decay 1e-3
-# Its gate floor, chosen on the validation trials of every garment so that the model is at
-# or below the rotation chain on each (the rule: mocap_lab::gate_floor), written into the
-# model with the sweep. Rerunning it gives the same floor: the sweep replaces the old one.
-"$MOCAPD" gate-floor --model models/e2e_default_13.onnx --out models/e2e_default_13.onnx \
-    --benchmark "$WORK/loose" --benchmark "$WORK/tight" --benchmark "$WORK/extreme"
+# Gate floors, per joint, chosen on the validation trials only (mocap_lab::gate_floor: a
+# joint keeps the network only where it is at or below the rotation chain on every garment
+# the file serves and every motion source). The same network ships once for any garment
+# and once per garment, with that garment's floors. Rerunning gives the same floors: the
+# sweep replaces the old ones.
+floors() { # MODEL PRESET...
+    local model=$1
+    shift
+    local benchmarks=()
+    for preset in "$@"; do benchmarks+=(--benchmark "$WORK/$preset"); done
+    "$MOCAPD" gate-floor --model "models/$model.onnx" --out "models/$model.onnx" "${benchmarks[@]}" \
+        > "$WORK/floors_$model.md"
+    tail -1 "$WORK/floors_$model.md"
+}
+for preset in loose tight extreme; do
+    [ -f "models/e2e_default_13_$preset.onnx" ] || cp models/e2e_default_13.onnx "models/e2e_default_13_$preset.onnx"
+    floors "e2e_default_13_$preset" "$preset"
+done
+floors e2e_default_13 loose tight extreme
 # The hybrid: its output is already a correction (a zero displacement is the baseline).
 train hybrid ds_mixed hybrid_default_13 --epochs 12 --patience 3 --input-noise 0.3 --weight-decay 1e-3
+# The models without a gate (generation 1): per joint, the network or the baseline.
+[ -f models/hybrid_default_13_loose.onnx ] || cp models/hybrid_default_13.onnx models/hybrid_default_13_loose.onnx
+floors hybrid_default_13 loose tight extreme
+floors hybrid_default_13_loose loose
+floors hybrid_default_13_tight tight
+floors hybrid_default_13_extreme extreme
+floors e2e_default_13_noir loose tight extreme
+floors hybrid_default_13_noir loose tight extreme
 "$MOCAPD" report --benchmark "$WORK/loose" --out docs --models models \
     --extra-benchmark "$WORK/tight" --extra-benchmark "$WORK/extreme" \
     --extra-benchmark "$WORK/loose2imu"

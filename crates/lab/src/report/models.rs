@@ -41,9 +41,30 @@ pub struct ModelFile {
     pub command: String,
     /// SHA-256 of the file, hex.
     pub sha256: String,
+    /// The gate floor of every joint (`mocap_infer::keys::GATE_FLOOR`; 1: the baseline's).
+    pub gate_floors: Vec<f64>,
 }
 
 impl ModelFile {
+    /// Which joints the model answers, and at what gate floors: `12 of 12 (floors
+    /// 0.05–0.60)`, `1 of 12 (floor 0)`, `0 of 12 (every joint the baseline's)`.
+    pub fn joints_answered(&self) -> String {
+        let total = self.gate_floors.len();
+        let answered: Vec<f64> = self
+            .gate_floors
+            .iter()
+            .copied()
+            .filter(|&f| f < 1.0)
+            .collect();
+        let low = answered.iter().copied().fold(f64::INFINITY, f64::min);
+        let high = answered.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        match answered.len() {
+            0 => format!("0 of {total} (every joint the baseline's)"),
+            n if low == high => format!("{n} of {total} (floor {low})"),
+            n => format!("{n} of {total} (floors {low:.2}–{high:.2})"),
+        }
+    }
+
     /// The file name.
     pub fn name(&self) -> String {
         self.path
@@ -151,6 +172,7 @@ fn read(path: &Path) -> Result<ModelFile, String> {
         window: params.window,
         manifest_hash: metadata.manifest_hash.clone(),
         command: metadata.command.clone(),
+        gate_floors: metadata.gate_floors.clone(),
         sha256: Sha256::digest(&bytes)
             .iter()
             .map(|b| format!("{b:02x}"))
@@ -173,7 +195,19 @@ mod tests {
             manifest_hash: String::new(),
             command: String::new(),
             sha256: String::new(),
+            gate_floors: vec![0.0; 12],
         }
+    }
+
+    #[test]
+    fn the_joints_a_model_answers_read_from_its_floors() {
+        let mut m = model("e2e_default_13.onnx", EstimatorKind::EndToEnd, 1, true);
+        assert_eq!(m.joints_answered(), "12 of 12 (floor 0)");
+        m.gate_floors = vec![1.0; 12];
+        assert_eq!(m.joints_answered(), "0 of 12 (every joint the baseline's)");
+        m.gate_floors[3] = 0.05;
+        m.gate_floors[7] = 0.6;
+        assert_eq!(m.joints_answered(), "2 of 12 (floors 0.05–0.60)");
     }
 
     #[test]

@@ -66,6 +66,7 @@ pub fn provenance(data: &ReportData) -> String {
         data.split_seed, data.split_seed
     );
     out += "- Errors: per joint, intrinsic Z-Y′-X″ Euler angles of `q_parent_child`, each difference wrapped to (−180°, 180°]; RMSE and MAE over every angle of every valid joint-frame of a split, pooled over its trials (`mocap_kinematics::ErrorAccumulator`, as `mocapd eval` computes them). Frames before the first calibration are not scored.\n";
+    out += "- Never worse than the baseline, by construction on validation: every learned model carries a gate floor per joint (`mocap.io.gate_floor`), chosen after training by `mocapd gate-floor` on the validation trials only (subjects 97–108, CMU performer 003), per garment it serves and per motion source (patterns, daily activities, arbitrary motion, CMU clips): a joint keeps the network only at floors where its squared and absolute errors are at or below the baseline's in every such set, else it is the baseline's (floor 1; a model without a gate has only floors 0 and 1). The test categories below were never used for that choice.\n";
     let used: Vec<_> = data
         .benches
         .iter()
@@ -84,7 +85,7 @@ pub fn provenance(data: &ReportData) -> String {
             if used.is_empty() {
                 out += "  none.\n";
             } else {
-                out += "  | file | estimator | skeleton | inputs | SHA-256 | training data (manifest hash) | trained by |\n  |---|---|---|---|---|---|---|\n";
+                out += "  | file | estimator | skeleton | inputs | joints answered (gate floors, chosen on validation) | SHA-256 | training data (manifest hash) | trained by |\n  |---|---|---|---|---|---|---|---|\n";
                 let mut seen = Vec::new();
                 for m in used {
                     if seen.contains(&m.path) {
@@ -93,13 +94,14 @@ pub fn provenance(data: &ReportData) -> String {
                     seen.push(m.path.clone());
                     let _ = writeln!(
                         out,
-                        "  | `{}` | {} | {} | {} IMU(s), IR {}, {} frames | `{}` | `{}` | `{}` |",
+                        "  | `{}` | {} | {} | {} IMU(s), IR {}, {} frames | {} | `{}` | `{}` | `{}` |",
                         m.name(),
                         m.kind,
                         m.skeleton,
                         m.imus_per_segment,
                         if m.ir { "on" } else { "off" },
                         m.window,
+                        m.joints_answered(),
                         &m.sha256[..16],
                         m.manifest_hash.chars().take(16).collect::<String>(),
                         m.command.replace('|', "\\|")
