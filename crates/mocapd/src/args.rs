@@ -438,11 +438,11 @@ pub struct EvalArgs {
       --out models/e2e_default_13.onnx
 
 Only the validation trials of each benchmark are read (`mocapd simulate --benchmark DIR
---categories validation` makes just those). The rule, per joint: the floors at which the
-joint's errors are at or below the baseline's on every benchmark (none: 1, the baseline),
-then the one with the lowest squared errors relative to the baseline's, summed over the
-benchmarks. The model with the chosen floors is checked at or below the baseline on every
-benchmark before it is written.")]
+--categories validation` makes just those), one set per garment and motion source. The
+rule, per joint: the floors at which the joint's errors are at or below the baseline's in
+every set (none: 1, the baseline), then the one with the lowest squared errors relative to
+the baseline's, summed over the garments. The model with the chosen floors is checked at or
+below the baseline in every set before it is written; otherwise nothing is written.")]
 pub struct GateFloorArgs {
     /// The model: gated (floors from --floors), or without a gate (hybrid, absolute
     /// end-to-end: per joint the model or the baseline).
@@ -458,7 +458,7 @@ pub struct GateFloorArgs {
     /// Write the model with the chosen floors here (may be --model itself).
     #[arg(long, value_name = "FILE.onnx")]
     pub out: Option<PathBuf>,
-    /// Also write the sweep as JSON (whether or not a floor was chosen).
+    /// Also write the sweep as JSON.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Worker threads [default: the number of cores].

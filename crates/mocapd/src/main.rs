@@ -48,7 +48,7 @@ enum Command {
     /// Regenerate docs/report.md (Table I, Figs. 7-9, presets) from a benchmark.
     #[cfg(feature = "lab")]
     Report(args::ReportArgs),
-    /// Choose a gated model's gate floor on every garment's validation trials.
+    /// Choose a learned model's gate floors, per joint, on validation trials only.
     #[cfg(feature = "lab")]
     GateFloor(args::GateFloorArgs),
 }

@@ -221,6 +221,11 @@ fn the_gate_floor_is_chosen_by_the_rule_on_validation_trials_and_written_into_th
     for (k, set) in sets.iter().enumerate() {
         let as_trained = eval(&set_files(set), "hybrid", Some(&hybrid), &json);
         assert!(close(score(&sweep["rows"][0]["scores"][k]), as_trained));
+        // Every joint at floor 1: the hybrid answers exactly as the baseline does.
+        assert!(close(
+            score(&sweep["rows"][1]["scores"][k]),
+            score(&set["baseline"])
+        ));
         let written = eval(&set_files(set), "hybrid", Some(&hybrid_out), &json);
         assert!(close(written, score(&sweep["chosen"][k])));
         let baseline = score(&set["baseline"]);
