@@ -477,7 +477,7 @@ fn evaluate_grid(
                     Some(path) => EstimatorChoice {
                         kind: Some(kind),
                         model: Some(path.to_path_buf()),
-                        models_dir: None,
+                        ..EstimatorChoice::default()
                     },
                 };
                 evaluate_files(&sets[set].files, &estimator)

@@ -24,6 +24,11 @@ pub struct EstimatorArgs {
     /// Folder searched first for the shipped models.
     #[arg(long, value_name = "DIR")]
     pub models: Option<PathBuf>,
+    /// The garment served (tight, loose, extreme): its own shipped model runs, the network
+    /// with gate floors chosen for that garment [default: estimator.garment; the demo:
+    /// its --looseness].
+    #[arg(long, value_name = "NAME")]
+    pub garment: Option<String>,
 }
 
 impl EstimatorArgs {
@@ -33,6 +38,7 @@ impl EstimatorArgs {
             kind: self.estimator,
             model: self.model.clone(),
             models_dir: self.models.clone(),
+            garment: self.garment.clone(),
         }
     }
 }

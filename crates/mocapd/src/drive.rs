@@ -111,6 +111,10 @@ pub fn demo(args: &crate::args::DemoArgs) -> anyhow::Result<()> {
         None => mocap_service::Config::default(),
     };
     args.estimator.choice().apply(&mut config);
+    // The demo knows its garment: its own model runs unless another was asked for.
+    if config.estimator.garment.is_none() {
+        config.estimator.garment = Some(args.looseness.name().to_owned());
+    }
     if let Some(vmc) = args.vmc {
         config.output.vmc = Some(vmc);
     }

@@ -302,6 +302,11 @@ pub struct EstimatorConfig {
     /// `../share/mocapd/models` and `models/` beside it, then `models/` in the working
     /// directory).
     pub models_dir: Option<PathBuf>,
+    /// The garment the hub serves (`tight`, `loose`, `extreme`): without `model`, its own
+    /// shipped file runs, `<kind>_<skeleton>_<garment>.onnx` — the same network with gate
+    /// floors chosen on that garment, which keeps more of the correction than the file for
+    /// every garment (`crate::models::model_path`).
+    pub garment: Option<String>,
 }
 
 impl Default for EstimatorConfig {
@@ -310,6 +315,7 @@ impl Default for EstimatorConfig {
             kind: EstimatorKind::Baseline,
             model: None,
             models_dir: None,
+            garment: None,
         }
     }
 }

@@ -41,6 +41,9 @@ pub enum ModelError {
     /// The model was refused (wrong features, wrong output, not ONNX).
     #[error(transparent)]
     Learned(#[from] LearnedError),
+    /// `estimator.garment` / `--garment` cannot be part of a model's file name.
+    #[error("garment {0:?} is not a garment name (letters, digits, '-' and '_')")]
+    BadGarment(String),
 }
 
 /// An estimator ready to run, with the record of what it is (for recordings).
@@ -101,20 +104,39 @@ pub fn shipped_model_name(kind: EstimatorKind, skeleton: &str) -> String {
 }
 
 /// The model file `kind` runs: `model` if given, else the shipped one found by the search
-/// order; `None` for the baseline.
+/// order — for a known `garment` its own file first, `<kind>_<skeleton>_<garment>.onnx`
+/// (the same network with the gate floors chosen on that garment's validation trials),
+/// then `<kind>_<skeleton>.onnx` (floors safe on every garment); `None` for the baseline.
 pub fn model_path(
     kind: EstimatorKind,
     model: Option<&Path>,
     models_dir: Option<&Path>,
     skeleton: &str,
+    garment: Option<&str>,
 ) -> Result<Option<PathBuf>, ModelError> {
     if kind == EstimatorKind::Baseline {
         return Ok(None);
     }
-    match model {
-        Some(path) => Ok(Some(path.to_path_buf())),
-        None => find_model(&shipped_model_name(kind, skeleton), models_dir).map(Some),
+    if let Some(path) = model {
+        return Ok(Some(path.to_path_buf()));
     }
+    if let Some(garment) = garment {
+        let valid = !garment.is_empty()
+            && garment
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !valid {
+            return Err(ModelError::BadGarment(garment.to_owned()));
+        }
+        let own = format!("{kind}_{skeleton}_{garment}.onnx");
+        match find_model(&own, models_dir) {
+            Ok(path) => return Ok(Some(path)),
+            Err(error) => {
+                tracing::warn!(%error, "no model for the garment: the one for every garment runs")
+            }
+        }
+    }
+    find_model(&shipped_model_name(kind, skeleton), models_dir).map(Some)
 }
 
 /// Build `kind` for `skeleton` from the model file at `path` (none for the baseline).
@@ -174,6 +196,7 @@ pub fn configured_estimator(
         config.estimator.model.as_deref(),
         config.estimator.models_dir.as_deref(),
         &config.skeleton,
+        config.estimator.garment.as_deref(),
     )?;
     load_estimator(config.estimator.kind, path.as_deref(), skeleton)
 }
@@ -189,7 +212,7 @@ pub fn recorded_estimator(
     let path = match (&record.model, record.kind) {
         (_, EstimatorKind::Baseline) => None,
         (Some(name), _) => Some(find_model(name, models_dir)?),
-        (None, kind) => model_path(kind, None, models_dir, skeleton.name())?,
+        (None, kind) => model_path(kind, None, models_dir, skeleton.name(), None)?,
     };
     let loaded = load_estimator(record.kind, path.as_deref(), skeleton)?;
     if let (Some(recorded), Some(found)) = (&record.model_sha256, &loaded.record.model_sha256)
@@ -213,6 +236,8 @@ pub struct EstimatorChoice {
     pub model: Option<PathBuf>,
     /// `--models`: the folder searched first for shipped models.
     pub models_dir: Option<PathBuf>,
+    /// `--garment`: the garment the shipped model is chosen for (see [`model_path`]).
+    pub garment: Option<String>,
 }
 
 impl EstimatorChoice {
@@ -226,6 +251,9 @@ impl EstimatorChoice {
         }
         if let Some(dir) = &self.models_dir {
             config.estimator.models_dir = Some(dir.clone());
+        }
+        if let Some(garment) = &self.garment {
+            config.estimator.garment = Some(garment.clone());
         }
     }
 
@@ -247,7 +275,59 @@ impl EstimatorChoice {
             .kind
             .or(recorded.map(|r| r.kind))
             .unwrap_or(EstimatorKind::Baseline);
-        let path = model_path(kind, self.model.as_deref(), models_dir, skeleton.name())?;
+        let path = model_path(
+            kind,
+            self.model.as_deref(),
+            models_dir,
+            skeleton.name(),
+            self.garment.as_deref(),
+        )?;
         load_estimator(kind, path.as_deref(), skeleton)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_known_garment_runs_its_own_model_and_falls_back_to_the_one_for_every_garment() {
+        let dir = std::env::temp_dir().join(format!("mocapd-models-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for name in ["e2e_default_13.onnx", "e2e_default_13_tight.onnx"] {
+            std::fs::write(dir.join(name), b"").unwrap();
+        }
+        let e2e = EstimatorKind::EndToEnd;
+        let path = |garment| model_path(e2e, None, Some(&dir), "default_13", garment);
+        assert_eq!(
+            path(Some("tight")).unwrap(),
+            Some(dir.join("e2e_default_13_tight.onnx"))
+        );
+        // No file for that garment: the one whose floors are safe on every garment.
+        assert_eq!(
+            path(Some("loose")).unwrap(),
+            Some(dir.join("e2e_default_13.onnx"))
+        );
+        assert_eq!(path(None).unwrap(), Some(dir.join("e2e_default_13.onnx")));
+        // A garment never reaches the file system as a path.
+        for bad in ["../tight", "", "a b", "x/y"] {
+            assert!(
+                matches!(path(Some(bad)), Err(ModelError::BadGarment(_))),
+                "{bad:?}"
+            );
+        }
+        // An explicit model wins; the baseline has none.
+        let given = Path::new("/elsewhere/m.onnx");
+        let explicit = model_path(e2e, Some(given), Some(&dir), "default_13", Some("tight"));
+        assert_eq!(explicit.unwrap(), Some(given.to_path_buf()));
+        let baseline = model_path(
+            EstimatorKind::Baseline,
+            None,
+            Some(&dir),
+            "default_13",
+            Some("tight"),
+        );
+        assert_eq!(baseline.unwrap(), None);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
