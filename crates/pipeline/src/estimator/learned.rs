@@ -274,9 +274,13 @@ impl LearnedCore {
     }
 
     /// One frame: the baseline for fallback, the features into the window, the model run
-    /// into `outputs`. False when the network could not run (every joint then falls back).
+    /// into `outputs`. False when the network could not run, or need not (its floors leave
+    /// every joint to the baseline): every joint then falls back.
     fn step(&mut self, input: &EstimatorInput<'_>) -> bool {
         self.baseline.estimate(input, &mut self.baseline_out);
+        if self.baseline_joints.iter().all(|&b| b) {
+            return false;
+        }
         for stale in &mut self.stale {
             *stale = stale.saturating_sub(1);
         }
