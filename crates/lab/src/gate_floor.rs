@@ -1,5 +1,6 @@
-//! `mocapd gate-floor`: the gate floors of a learned model, one per joint, chosen on the validation trials of every garment preset, never on a test trial,
-//! and written into the model that ships.
+//! `mocapd gate-floor`: the gate floors of a learned model, one per joint, chosen on the
+//! validation trials of every garment preset it serves, never on a test trial, and written
+//! into the model that ships.
 //!
 //! A gated model answers `q_baseline · exp(g · r)` per joint with `g = σ(c)` its
 //! confidence; a floor `f` turns that into `g = max(0, (σ(c) − f) / (1 − f))`
