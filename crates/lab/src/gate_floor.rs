@@ -59,8 +59,8 @@ pub struct GateFloorOptions {
     pub floors: Vec<f64>,
     /// Where to write the model with the chosen floors (`None`: choose only).
     pub out: Option<PathBuf>,
-    /// Worker threads.
-    pub jobs: usize,
+    /// Worker threads (`None`: one per core).
+    pub jobs: Option<u16>,
 }
 
 /// One joint's error sums on a validation set (Euler angles, degrees).
@@ -241,8 +241,7 @@ impl GateFloorChoice {
 
     /// The chosen floors as the model's metadata holds them.
     pub fn floors_text(&self) -> String {
-        let floors: Vec<String> = self.floors.iter().map(f64::to_string).collect();
-        floors.join(",")
+        floors_text(&self.floors)
     }
 
     /// The sweep as Markdown (for the model card): one row per floor on every joint, the
@@ -331,6 +330,12 @@ impl GateFloorChoice {
     }
 }
 
+/// Floors as `mocap_infer::keys::GATE_FLOOR` holds them: comma-separated, joint order.
+fn floors_text(floors: &[f64]) -> String {
+    let floors: Vec<String> = floors.iter().map(f64::to_string).collect();
+    floors.join(",")
+}
+
 /// The metadata key that records how the floors were chosen (JSON,
 /// [`GateFloorChoice::to_json`] without the per-joint sums of every row).
 pub const SELECTION_KEY: &str = "mocap.io.gate_floor.selection";
@@ -376,7 +381,7 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
     }
     let scratch = ScratchDir::create()?;
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.jobs.max(1))
+        .num_threads(crate::worker_threads(options.jobs))
         .build()
         .map_err(|e| LabError::Setting(format!("cannot start the worker threads: {e}")))?;
 
@@ -384,7 +389,7 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
     // baseline.
     let variants: Vec<PathBuf> = floors
         .iter()
-        .map(|floor| scratch.model(&model_bytes, &floor.to_string(), None, &options.model))
+        .map(|floor| scratch.model(&model_bytes, &floor.to_string(), &options.model))
         .collect::<Result<_, _>>()?;
     let models: Vec<Option<&Path>> = std::iter::once(None)
         .chain(variants.iter().map(|p| Some(p.as_path())))
@@ -413,12 +418,8 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
     let chosen_floors = select(&sets, &rows);
 
     // The model with the chosen floors, scored as it will ship.
-    let text = chosen_floors
-        .iter()
-        .map(f64::to_string)
-        .collect::<Vec<_>>()
-        .join(",");
-    let chosen_model = scratch.model(&model_bytes, &text, None, &options.model)?;
+    let text = floors_text(&chosen_floors);
+    let chosen_model = scratch.model(&model_bytes, &text, &options.model)?;
     let chosen = evaluate_grid(&pool, &validation, &[Some(&chosen_model)], kind)?;
     let choice = GateFloorChoice {
         joints,
@@ -446,7 +447,11 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
             Some(&record.to_string()),
             &options.model,
         )?;
-        write_atomically(out, &bytes)?;
+        crate::write_atomically(out, &bytes).map_err(|source| LabError::Io {
+            path: out.clone(),
+            action: "write",
+            source,
+        })?;
     }
     Ok(choice)
 }
@@ -590,17 +595,11 @@ impl ScratchDir {
     }
 
     /// Writes `model` with the floors `floors` (metadata text) and returns its path.
-    fn model(
-        &self,
-        model: &[u8],
-        floors: &str,
-        selection: Option<&str>,
-        source: &Path,
-    ) -> Result<PathBuf, LabError> {
+    fn model(&self, model: &[u8], floors: &str, source: &Path) -> Result<PathBuf, LabError> {
         let path = self
             .0
             .join(format!("floor_{}.onnx", floors.replace(',', "_")));
-        let bytes = floored(model, floors, selection, source)?;
+        let bytes = floored(model, floors, None, source)?;
         std::fs::write(&path, bytes).map_err(|source| LabError::Io {
             path: path.clone(),
             action: "write",
@@ -614,17 +613,6 @@ impl Drop for ScratchDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
     }
-}
-
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LabError> {
-    let partial = mocap_recording::partial_path(path);
-    std::fs::write(&partial, bytes)
-        .and_then(|()| std::fs::rename(&partial, path))
-        .map_err(|source| LabError::Io {
-            path: path.to_path_buf(),
-            action: "write",
-            source,
-        })
 }
 
 #[cfg(test)]

@@ -27,3 +27,18 @@ pub mod simulate;
 pub mod splits;
 
 pub use error::LabError;
+
+/// Worker threads for `--jobs N`: N, or one per core.
+pub(crate) fn worker_threads(jobs: Option<u16>) -> usize {
+    jobs.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        usize::from,
+    )
+}
+
+/// Write `bytes` to `path` atomically: to its `.partial` sibling, then renamed, so a reader
+/// never sees half a file.
+pub(crate) fn write_atomically(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
+    let partial = mocap_recording::partial_path(path);
+    std::fs::write(&partial, bytes).and_then(|()| std::fs::rename(&partial, path))
+}

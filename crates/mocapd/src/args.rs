@@ -483,10 +483,7 @@ impl From<&GateFloorArgs> for mocap_lab::gate_floor::GateFloorOptions {
                 .clone()
                 .unwrap_or_else(mocap_lab::gate_floor::default_floors),
             out: args.out.clone(),
-            jobs: args.jobs.map_or_else(
-                || std::thread::available_parallelism().map_or(1, |n| n.get()),
-                usize::from,
-            ),
+            jobs: args.jobs,
         }
     }
 }

@@ -156,10 +156,7 @@ pub struct ReportSummary {
 /// `stop` (Ctrl-C) ends it early with [`ReportError::Interrupted`], writing nothing.
 pub fn run(args: &ReportOptions, stop: &AtomicBool) -> Result<ReportSummary, ReportError> {
     let started = std::time::Instant::now();
-    let jobs = args.jobs.map_or_else(
-        || std::thread::available_parallelism().map_or(1, |n| n.get()),
-        usize::from,
-    );
+    let jobs = crate::worker_threads(args.jobs);
     let data = rows::evaluate(args, jobs, stop)?;
     let img = args.out.join("img").join("report");
     create_dir(&img)?;

@@ -8,7 +8,6 @@ use serde::{Deserialize, Serialize};
 
 use super::SimulateError;
 use crate::splits::{Category, HoldOuts, Split};
-use mocap_recording::partial_path;
 
 /// The manifest's file name.
 pub const MANIFEST: &str = "manifest.json";
@@ -124,15 +123,12 @@ pub(super) fn write_manifest(
 ) -> Result<(), SimulateError> {
     let manifest = assemble(base, entries);
     let path = dir.join(MANIFEST);
-    let partial = partial_path(&path);
     let text = serde_json::to_string_pretty(&manifest).expect("a manifest serialises");
-    std::fs::write(&partial, text + "\n")
-        .and_then(|()| std::fs::rename(&partial, &path))
-        .map_err(|cause| SimulateError::Io {
-            path,
-            action: "write the manifest",
-            cause,
-        })
+    crate::write_atomically(&path, (text + "\n").as_bytes()).map_err(|cause| SimulateError::Io {
+        path,
+        action: "write the manifest",
+        cause,
+    })
 }
 
 /// An earlier run's manifest, if there is a readable one.

@@ -297,10 +297,7 @@ fn run_benchmark(
             Some(dir)
         }
     };
-    let jobs = args.jobs.map_or_else(
-        || std::thread::available_parallelism().map_or(1, |n| n.get()),
-        usize::from,
-    );
+    let jobs = crate::worker_threads(args.jobs);
     let settings = benchmark::BenchmarkSettings {
         dir,
         seed: args.seed,

@@ -26,6 +26,21 @@ fn datagram_digest(path: &Path) -> String {
     payload_digest(payloads.iter().map(Vec::as_slice))
 }
 
+/// The settings [`run_and_interrupt`] runs the benchmark with (every category planned).
+fn settings_of(dir: &Path) -> BenchmarkSettings {
+    BenchmarkSettings {
+        dir: dir.to_path_buf(),
+        seed: 21,
+        population_seed: 0,
+        looseness: Looseness::Tight,
+        imus_per_segment: 1,
+        bvh_dir: None,
+        rig: None,
+        jobs: 2,
+        categories: None,
+    }
+}
+
 fn read_manifest(dir: &Path) -> Option<Manifest> {
     serde_json::from_str(&std::fs::read_to_string(dir.join(MANIFEST)).ok()?).ok()
 }
@@ -79,17 +94,7 @@ fn an_interrupted_benchmark_leaves_only_complete_listed_trials_and_resumes() {
 
     let manifest = read_manifest(&dir).expect("a manifest after the interruption");
     assert!(!manifest.complete);
-    let settings = BenchmarkSettings {
-        dir: dir.clone(),
-        seed: 21,
-        population_seed: 0,
-        looseness: Looseness::Tight,
-        imus_per_segment: 1,
-        bvh_dir: None,
-        rig: None,
-        jobs: 2,
-        categories: None,
-    };
+    let settings = settings_of(&dir);
     assert_eq!(
         manifest.planned_trials,
         plan(&settings, &HoldOuts::default(), &[]).len()
@@ -188,17 +193,7 @@ fn a_benchmark_of_chosen_categories_writes_exactly_the_full_plans_trials_of_thos
     let dir = scratch_dir("benchmark-categories");
     run_and_interrupt_with(&dir, 0, &["--categories", "validation,test_garment"]);
     let manifest = read_manifest(&dir).expect("a manifest after the interruption");
-    let settings = BenchmarkSettings {
-        dir: dir.clone(),
-        seed: 21,
-        population_seed: 0,
-        looseness: Looseness::Tight,
-        imus_per_segment: 1,
-        bvh_dir: None,
-        rig: None,
-        jobs: 2,
-        categories: None,
-    };
+    let settings = settings_of(&dir);
     let full = plan(&settings, &HoldOuts::default(), &[]);
     let chosen = [Category::Validation, Category::TestGarment];
     assert_eq!(manifest.categories.as_deref(), Some(&chosen[..]));

@@ -194,9 +194,6 @@ struct LearnedCore {
     stale: Vec<usize>,
     /// Per joint: (parent, child) segment.
     joint_segments: Vec<(usize, usize)>,
-    /// Per joint: whether the model leaves it to the baseline (its gate floor is 1, chosen
-    /// on validation trials by `mocapd gate-floor`).
-    baseline_joints: Vec<bool>,
     /// Per segment: whether one of its spec IMUs is stale this frame.
     segment_stale: Vec<bool>,
     baseline: Baseline,
@@ -245,13 +242,8 @@ impl LearnedCore {
         let window = ContextWindow::for_spec(&spec);
         let features = FrameFeatures::new(spec, skeleton)?;
         let joint_segments = skeleton.joints().map(|j| (j.parent, j.child)).collect();
-        let floors = &model.metadata().gate_floors;
-        let baseline_joints = (0..joints)
-            .map(|j| floors.get(j).is_some_and(|&f| f >= 1.0))
-            .collect();
         Ok(Self {
             model,
-            baseline_joints,
             stale: vec![0; features.spec().imu_count()],
             segment_stale: vec![false; skeleton.segment_count()],
             window,
@@ -278,7 +270,7 @@ impl LearnedCore {
     /// every joint to the baseline): every joint then falls back.
     fn step(&mut self, input: &EstimatorInput<'_>) -> bool {
         self.baseline.estimate(input, &mut self.baseline_out);
-        if self.baseline_joints.iter().all(|&b| b) {
+        if (0..self.joint_segments.len()).all(|joint| self.gate_floor(joint) >= 1.0) {
             return false;
         }
         for stale in &mut self.stale {
@@ -352,7 +344,18 @@ impl LearnedCore {
     /// Whether joint `joint` may use the network's estimate this frame.
     fn joint_trusted(&self, joint: usize) -> bool {
         let (parent, child) = self.joint_segments[joint];
-        !(self.segment_stale[parent] || self.segment_stale[child] || self.baseline_joints[joint])
+        !(self.segment_stale[parent] || self.segment_stale[child] || self.gate_floor(joint) >= 1.0)
+    }
+
+    /// The model's gate floor of `joint` (`mocap_infer::keys::GATE_FLOOR`, chosen on
+    /// validation trials by `mocapd gate-floor`): at 1 the joint is the baseline's.
+    fn gate_floor(&self, joint: usize) -> f64 {
+        self.model
+            .metadata()
+            .gate_floors
+            .get(joint)
+            .copied()
+            .unwrap_or(0.0)
     }
 
     /// The baseline's estimate of `joint`, flagged as a fallback.

@@ -28,8 +28,6 @@ use crate::frame::{EstimatorInput, JointEstimate};
 pub struct EndToEnd {
     core: LearnedCore,
     residual: bool,
-    /// The model's gate floor per joint (`mocap_infer::keys::GATE_FLOOR`).
-    gate_floors: Vec<f64>,
 }
 
 impl EndToEnd {
@@ -38,12 +36,7 @@ impl EndToEnd {
     pub fn from_model(model: ModelBytes<'_>, skeleton: &Skeleton) -> Result<Self, LearnedError> {
         let core = LearnedCore::load(model, skeleton, OutputKind::Joints)?;
         let residual = core.model.io().residual;
-        let gate_floors = core.model.metadata().gate_floors.clone();
-        Ok(Self {
-            core,
-            residual,
-            gate_floors,
-        })
+        Ok(Self { core, residual })
     }
 
     /// What the model says about itself (spec, training data hash, validation metrics).
@@ -64,8 +57,8 @@ impl EndToEnd {
             self.core
                 .gate
                 .iter()
-                .zip(&self.gate_floors)
-                .map(|(&c, &floor)| gate_gain(Some(f64::from(c)), floor))
+                .enumerate()
+                .map(|(joint, &c)| gate_gain(Some(f64::from(c)), self.core.gate_floor(joint)))
         })
     }
 
@@ -81,8 +74,8 @@ impl EndToEnd {
                 Some(_) => return None,
                 None => None,
             };
-            let floor = self.gate_floors.get(joint).copied().unwrap_or(0.0);
-            residual_rotation(&baseline, zyx, gate_gain(logit, floor))
+            let gain = gate_gain(logit, self.core.gate_floor(joint));
+            residual_rotation(&baseline, zyx, gain)
         } else {
             rotation_from_euler_zyx(zyx)
         };
