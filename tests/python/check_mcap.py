@@ -8,8 +8,12 @@ Output keys: reader, topics ({topic: {count, message_encoding, schema_name,
 schema_encoding}}), metadata ({name: entries}, first record of each name), first_json
 ({topic: first message decoded}), datagram_sha256 (of every /garment/datagram payload in
 log-time order, each prefixed by its 4-byte little-endian length), log_time_ordered,
-first_log_time, last_log_time, statistics (seeking only: the summary's counts), error (why
-a streaming read stopped early, else null).
+first_log_time, last_log_time, statistics (seeking only: the summary's counts),
+overlapping_chunks (seeking only: chunks, in file order, whose first message is logged
+before a message of an earlier chunk — what `mcap info` shows as overlapping), error (why a
+streaming read stopped early, else null). The non-seeking reader yields messages in file
+order, so there log_time_ordered says whether file order is log-time order (what `mcap
+doctor` checks).
 """
 
 import argparse
@@ -95,6 +99,13 @@ def main():
             if summary is None or summary.statistics is None:
                 sys.exit("no summary statistics: the file was not finished")
             summarise(reader.iter_messages(log_time_order=True), result)
+            latest_end = None
+            overlapping = 0
+            for chunk in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+                if latest_end is not None and chunk.message_start_time < latest_end:
+                    overlapping += 1
+                latest_end = max(latest_end or 0, chunk.message_end_time)
+            result["overlapping_chunks"] = overlapping
             result["statistics"] = {
                 "message_count": summary.statistics.message_count,
                 "channel_message_counts": {

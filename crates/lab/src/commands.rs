@@ -31,7 +31,7 @@ pub fn recording_events(
         let message = message?;
         if &*message.topic == topic::GARMENT_DATAGRAM.name {
             return Ok(TrialEvent::Datagram {
-                receive_ns: message.log_time_ns,
+                receive_ns: message.publish_time_ns,
                 bytes: message.data,
             });
         }

@@ -30,7 +30,8 @@ struct SensorOrientations<'a> {
     sensors: Vec<SensorOrientation<'a>>,
 }
 
-/// The records of one frame, logged at the frame time (publish time: when it was due).
+/// The records of one frame, logged when it was due (or at the file's latest log time, if
+/// that is later); publish time is the frame's own time, which the messages also carry.
 pub fn frame_records(
     frame: &FrameOutput,
     skeleton: &Skeleton,
@@ -38,8 +39,8 @@ pub fn frame_records(
 ) -> Vec<Record> {
     let time_ns = frame.joints.time_ns;
     let stamp = |topic, data: Vec<u8>| Record {
-        publish_time_ns: frame.due_ns,
-        ..Record::new(topic, time_ns, data)
+        publish_time_ns: time_ns,
+        ..Record::new(topic, frame.due_ns, data)
     };
     let sensors = SensorOrientations {
         frame: frame.joints.frame,

@@ -161,13 +161,16 @@ impl ReplayInput {
             if &*message.topic != topic::GARMENT_DATAGRAM.name {
                 continue;
             }
-            pace(message.log_time_ns);
-            first.get_or_insert(message.log_time_ns);
-            last = last.max(message.log_time_ns);
+            // A datagram's receive time is its publish time (its log time is later when the
+            // frame loop logged a frame first).
+            let received_ns = message.publish_time_ns;
+            pace(received_ns);
+            first.get_or_insert(received_ns);
+            last = last.max(received_ns);
             datagrams += 1;
             // A live run records only the datagrams its verifier admitted (docs/protocol.md's
             // authenticated variant among them), so their tags are not checked again.
-            hub.push_verified(&message.data, message.log_time_ns, &mut out);
+            hub.push_verified(&message.data, received_ns, &mut out);
             emit(&hub, &mut out);
         }
         let Some(first) = first else {
@@ -186,8 +189,10 @@ impl ReplayInput {
         })
     }
 
-    /// Due time of the last frame the recording holds (publish time of its last
-    /// `/pose/joints` message), if it holds any.
+    /// Due time of the last frame the recording holds, if it holds any: the later of a
+    /// `/pose/joints` message's two times (a frame is logged when due, or later if the file
+    /// had logged later already; recordings before that rule put the due time in
+    /// publish time). Never past the last datagram's time or the last due time.
     fn recorded_frames_end(&self) -> Result<Option<u64>, ReplayError> {
         if self.reader.message_count(topic::POSE_JOINTS.name) == 0 {
             return Ok(None);
@@ -195,9 +200,8 @@ impl ReplayInput {
         let mut end = None;
         for message in self.reader.messages(Some(&[topic::POSE_JOINTS.name]))? {
             let message = message?;
-            end = Some(end.map_or(message.publish_time_ns, |e: u64| {
-                e.max(message.publish_time_ns)
-            }));
+            let due = message.log_time_ns.max(message.publish_time_ns);
+            end = Some(end.map_or(due, |e: u64| e.max(due)));
         }
         Ok(end)
     }
@@ -274,10 +278,10 @@ pub fn replay_to_file(
     };
     let start = std::time::Instant::now();
     let mut first_ns = None;
-    let pace = |log_time_ns: u64| {
+    let pace = |received_ns: u64| {
         if realtime {
-            let first = *first_ns.get_or_insert(log_time_ns);
-            let due = std::time::Duration::from_nanos(log_time_ns - first);
+            let first = *first_ns.get_or_insert(received_ns);
+            let due = std::time::Duration::from_nanos(received_ns.saturating_sub(first));
             if let Some(wait) = due.checked_sub(start.elapsed()) {
                 std::thread::sleep(wait);
             }

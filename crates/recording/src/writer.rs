@@ -17,11 +17,17 @@ use super::writer_thread::{Command, Shared, WriterThread};
 
 /// One message for the recording: a topic, its times and the encoded payload. The writer
 /// never looks inside the payload.
+///
+/// The log time written is never earlier than the one before it in the same file: a record
+/// whose `log_time_ns` is earlier is logged at the latest log time so far, and keeps its own
+/// time in `publish_time_ns` (and, for frames, in the message). Readers that need a
+/// datagram's receive time read `publish_time_ns`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Record {
     /// The topic (its channel and schema are registered on first use).
     pub topic: &'static Topic,
-    /// Log time, ns since the Unix epoch (hub time).
+    /// Log time, ns since the Unix epoch (hub time): when the hub logged it. Raised to the
+    /// file's latest log time if it is earlier.
     pub log_time_ns: u64,
     /// Publish time, ns since the Unix epoch.
     pub publish_time_ns: u64,

@@ -41,6 +41,8 @@ pub(super) struct WriterThread {
     sequences: HashMap<u16, u32>,
     messages_per_topic: BTreeMap<String, u64>,
     metadata_records: u64,
+    /// Latest log time written: no message is logged before it (see [`Record`]).
+    last_log_time_ns: u64,
     unflushed_since: Option<Instant>,
     shared: Arc<Shared>,
     options: WriterOptions,
@@ -71,6 +73,7 @@ impl WriterThread {
             sequences: HashMap::new(),
             messages_per_topic: BTreeMap::new(),
             metadata_records: 0,
+            last_log_time_ns: 0,
             unflushed_since: None,
             shared,
             options,
@@ -161,18 +164,22 @@ impl WriterThread {
     }
 
     fn write_record(&mut self, record: &Record) -> Result<(), RecordingError> {
+        // Log times never go backwards within a file, so that file order is log-time order
+        // (`mcap doctor` clean, chunks that never overlap, readers that need not sort).
+        let log_time = record.log_time_ns.max(self.last_log_time_ns);
         let result = self.channel(record.topic).and_then(|channel_id| {
             let sequence = self.sequences.entry(channel_id).or_insert(0);
             *sequence = sequence.wrapping_add(1);
             let header = mcap::records::MessageHeader {
                 channel_id,
                 sequence: *sequence,
-                log_time: record.log_time_ns,
+                log_time,
                 publish_time: record.publish_time_ns,
             };
             self.mcap().write_to_known_channel(&header, &record.data)
         });
         result.map_err(|e| RecordingError::mcap(&self.writing, e))?;
+        self.last_log_time_ns = log_time;
         *self
             .messages_per_topic
             .entry(record.topic.name.to_string())

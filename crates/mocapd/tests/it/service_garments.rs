@@ -5,6 +5,7 @@
 //! with that garment's datagrams left out, rebuilds them byte for byte.
 
 use crate::api_support::{get, loopback_config, metric, pace, temp_dir, trial};
+use crate::recording_support::{check_mcap, python};
 use crate::service_support::Running;
 
 use std::collections::BTreeMap;
@@ -162,6 +163,21 @@ fn four_garments_stream_at_once_and_one_garments_junk_touches_no_other() {
         "the junk did reach garment {NOISY}'s pipeline"
     );
 
+    // Frames are logged after later datagrams were received, yet the file never goes back in
+    // log time, as the independent Python reader sees it in file order, and no chunk
+    // overlaps another (`mcap doctor` and `mcap info` complained of both before).
+    if let Some(python) = python() {
+        let streamed = check_mcap(&python, &recording, true);
+        assert_eq!(streamed["error"], serde_json::Value::Null, "{streamed}");
+        assert_eq!(streamed["log_time_ordered"], true);
+        let seeking = check_mcap(&python, &recording, false);
+        assert_eq!(seeking["overlapping_chunks"], 0, "{seeking}");
+        assert_eq!(
+            seeking["topics"]["/pose/joints"]["count"].as_u64(),
+            Some(summary.garments.values().map(|c| c.frames).sum::<u64>())
+        );
+    }
+
     // The recording, replayed without garment 3's datagrams, rebuilds the other garments'
     // frames byte for byte: nothing of garment 3 entered them.
     let reader = RecordingReader::open(&recording).unwrap();
@@ -171,7 +187,7 @@ fn four_garments_stream_at_once_and_one_garments_junk_touches_no_other() {
         let message = message.unwrap();
         let frame: JointFrame = serde_json::from_slice(&message.data).unwrap();
         live.entry(frame.garment).or_default().push(message.data);
-        last_due = last_due.max(message.publish_time_ns);
+        last_due = last_due.max(message.log_time_ns.max(message.publish_time_ns));
     }
     assert_eq!(live.keys().copied().collect::<Vec<_>>(), vec![1, 2, 3, 4]);
     let input = ReplayInput::open(&recording).unwrap();
@@ -207,7 +223,7 @@ fn four_garments_stream_at_once_and_one_garments_junk_touches_no_other() {
         if garment_of(&message.data).is_none_or(|g| g == NOISY) {
             continue;
         }
-        hub.push_verified(&message.data, message.log_time_ns, &mut out);
+        hub.push_verified(&message.data, message.publish_time_ns, &mut out);
         collect(&mut out);
     }
     hub.poll(last_due, &mut out);

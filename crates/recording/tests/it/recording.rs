@@ -136,15 +136,15 @@ fn round_trip_through_our_reader() {
 }
 
 #[test]
-fn messages_come_in_log_time_order_even_when_written_out_of_order() {
+fn log_times_never_go_backwards_even_when_records_come_out_of_order() {
     let dir = scratch_dir("out-of-order");
     let path = dir.join("shuffled.mcap");
     let options = WriterOptions {
-        chunk_size: 4096, // many chunks, overlapping in time
+        chunk_size: 4096, // many chunks: none may overlap another in time
         ..WriterOptions::offline()
     };
     let writer = RecordingWriter::create(&path, options).unwrap();
-    // Times 0, 999, 1, 998, …: each chunk spans nearly the whole range.
+    // Times 0, 999, 1, 998, …, as when a frame is logged at a time some datagrams have passed.
     let times: Vec<u64> = (0..1000)
         .map(|i| if i % 2 == 0 { i / 2 } else { 999 - i / 2 })
         .collect();
@@ -159,16 +159,32 @@ fn messages_come_in_log_time_order_even_when_written_out_of_order() {
     }
     writer.finish().unwrap();
     let reader = RecordingReader::open(&path).unwrap();
-    let read: Vec<u64> = reader
+    let read: Vec<(u64, u64)> = reader
         .messages(None)
         .unwrap()
         .map(|m| {
             let m = m.unwrap();
-            assert_eq!(m.data, m.log_time_ns.to_le_bytes());
-            m.log_time_ns
+            // Its own time is kept as the publish time.
+            assert_eq!(m.data, m.publish_time_ns.to_le_bytes());
+            (m.log_time_ns, m.publish_time_ns)
         })
         .collect();
-    assert_eq!(read, (0..1000).collect::<Vec<u64>>());
+    // Written order is kept, each logged at the latest time so far.
+    let running_max: Vec<u64> = times
+        .iter()
+        .scan(0, |latest, &t| {
+            *latest = t.max(*latest);
+            Some(*latest)
+        })
+        .collect();
+    assert_eq!(read.iter().map(|m| m.1).collect::<Vec<_>>(), times);
+    assert_eq!(read.iter().map(|m| m.0).collect::<Vec<_>>(), running_max);
+    if let Some(python) = python() {
+        let streamed = check_mcap(&python, &path, true);
+        assert_eq!(streamed["log_time_ordered"], true, "{streamed}");
+        let seeking = check_mcap(&python, &path, false);
+        assert_eq!(seeking["overlapping_chunks"], 0, "{seeking}");
+    }
 }
 
 #[test]
@@ -259,8 +275,7 @@ fn an_open_recording_is_readable_up_to_the_last_timed_flush() {
         ..WriterOptions::live()
     };
     let writer = RecordingWriter::create(&path, options).unwrap();
-    // Out of time order, so the reader has to sort what it streams.
-    for i in (0..500u64).rev() {
+    for i in 0..500u64 {
         writer
             .write(Record::new(&topic::GARMENT_DATAGRAM, i, datagram(i)))
             .unwrap();
@@ -281,6 +296,47 @@ fn an_open_recording_is_readable_up_to_the_last_timed_flush() {
     assert_eq!(times, (0..500).collect::<Vec<u64>>());
     writer.finish().unwrap();
     assert!(RecordingReader::open(&path).unwrap().is_indexed());
+}
+
+#[test]
+fn an_unfinished_file_another_tool_wrote_out_of_time_order_reads_in_time_order() {
+    // mocapd's writer never goes back in log time; other writers (and mocapd before it had
+    // that rule) may, and a file without its summary has no index to sort by.
+    let dir = scratch_dir("foreign-out-of-order");
+    let path = dir.join("foreign.mcap");
+    let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+    let mut mcap = mcap::WriteOptions::new()
+        .chunk_size(Some(2048))
+        .create(file)
+        .unwrap();
+    let channel = mcap
+        .add_channel(0, "/garment/datagram", "mocap-datagram", &BTreeMap::new())
+        .unwrap();
+    let times: Vec<u64> = (0..600).map(|i| (i * 7919) % 600).collect();
+    for (sequence, &t) in times.iter().enumerate() {
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: sequence as u32,
+            log_time: t,
+            publish_time: t,
+        };
+        mcap.write_to_known_channel(&header, &t.to_le_bytes())
+            .unwrap();
+    }
+    mcap.finish().unwrap();
+    drop(mcap);
+    // Cut the summary off, as a crash would.
+    let full = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &full[..full.len() * 3 / 4]).unwrap();
+    let reader = RecordingReader::open(&path).unwrap();
+    assert!(!reader.is_indexed());
+    let read: Vec<u64> = reader
+        .messages(None)
+        .unwrap()
+        .map(|m| m.unwrap().log_time_ns)
+        .collect();
+    assert!(read.len() > 300, "{} messages survived the cut", read.len());
+    assert!(read.is_sorted(), "streamed in log-time order");
 }
 
 #[test]
