@@ -16,6 +16,9 @@ pub enum LabError {
     /// A setting is out of range or missing.
     #[error("{0}")]
     Setting(String),
+    /// The soak could not run or measure the service.
+    #[error("soak: {0}")]
+    Soak(String),
     /// A file could not be read or written.
     #[error("cannot {action} {path}: {source}")]
     Io {

@@ -9,7 +9,9 @@
 //! * [`gate_floor`]: a gated model's gate floor, chosen on every garment's validation
 //!   trials (`mocapd gate-floor`);
 //! * [`report`]: `docs/report.md`, the paper's Table I and Figs. 7–9, from a benchmark;
-//! * [`demo`]: the live service and a simulated garment on loopback.
+//! * [`demo`]: the live service and a simulated garment on loopback;
+//! * [`soak`]: `mocapd run` under sustained load from N simulated garments, measured from
+//!   outside (`mocapd soak`), and the most garments one core sustains.
 //!
 //! Design: the lab depends on the service, the recording format and the pipeline, never
 //! the other way round, so the hub's service does not carry the simulator, the plots or the
@@ -24,6 +26,7 @@ pub mod evaluate;
 pub mod gate_floor;
 pub mod report;
 pub mod simulate;
+pub mod soak;
 pub mod splits;
 
 pub use error::LabError;

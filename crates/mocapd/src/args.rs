@@ -568,3 +568,87 @@ impl From<&DatasetArgs> for mocap_lab::commands::DatasetOptions {
         }
     }
 }
+
+/// `mocapd soak`.
+#[cfg(feature = "lab")]
+#[derive(Debug, Clone, clap::Args)]
+#[command(after_help = "Examples:
+  mocapd soak                                    # 4 garments x 26 IMUs x 200 Hz for 10 minutes
+  mocapd soak --garments 2 --seconds 60 --estimator e2e
+  mocapd soak --capacity 64 --cpu 0 --seconds 20 # the most garments one core sustains
+
+The service is this binary's `mocapd run`, started as a child process with a config that
+lists the garments (loopback ports, nothing on stdout); the simulated garments stream from
+this process. Every --sample-every seconds the soak scrapes /metrics and reads the service's
+resident memory and its socket's kernel drop counter. A run is sustained when >= 99 % of the
+frames due (30 fps per garment) came out, <= 0.1 % of the datagrams were lost, the latency
+p99 stayed within the jitter delay plus one frame and the service exited cleanly.")]
+pub struct SoakArgs {
+    /// Garments streaming at once.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    pub garments: u16,
+    /// Seconds of motion per garment (after the 3 s calibration pose); per run with
+    /// --capacity.
+    #[arg(long, default_value_t = 600.0)]
+    pub seconds: f64,
+    /// Skeleton of the garments: default_13, default_13_2imu (26 IMUs), default_15.
+    #[arg(long, default_value = "default_13_2imu")]
+    pub skeleton: String,
+    /// IMU sample rate, Hz.
+    #[arg(long, default_value_t = 200.0)]
+    pub rate_hz: f64,
+    /// Garment: tight, loose or extreme.
+    #[arg(long, default_value = "loose", value_parser = parse_looseness)]
+    pub looseness: Looseness,
+    /// Pin the service to this CPU (the simulated garments use the others).
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
+    /// Seconds between two samples.
+    #[arg(long, default_value_t = 10.0)]
+    pub sample_every: f64,
+    /// Seed of the simulated garments.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Instead: find the most garments (up to this many) the service sustains, doubling
+    /// then bisecting, one soak of --seconds each.
+    #[arg(long, value_name = "MAX", value_parser = clap::value_parser!(u16).range(1..=1000))]
+    pub capacity: Option<u16>,
+    /// Also write the figures as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// The service's estimator.
+    #[command(flatten)]
+    pub estimator: EstimatorArgs,
+}
+
+#[cfg(feature = "lab")]
+impl SoakArgs {
+    /// The soak's options, the service being `exe run`.
+    pub fn options(&self, exe: PathBuf) -> mocap_lab::soak::SoakOptions {
+        let mut service_args = vec!["--quiet".to_string()];
+        let e = &self.estimator;
+        if let Some(kind) = e.estimator {
+            service_args.extend(["--estimator".into(), kind.as_str().into()]);
+        }
+        for (flag, path) in [("--model", &e.model), ("--models", &e.models)] {
+            if let Some(path) = path {
+                service_args.extend([flag.into(), path.display().to_string()]);
+            }
+        }
+        if let Some(garment) = &e.garment {
+            service_args.extend(["--garment".into(), garment.clone()]);
+        }
+        mocap_lab::soak::SoakOptions {
+            service_exe: exe,
+            garments: self.garments,
+            seconds: self.seconds,
+            skeleton: self.skeleton.clone(),
+            sample_rate_hz: self.rate_hz,
+            looseness: self.looseness,
+            service_args,
+            service_cpu: self.cpu,
+            sample_every_s: self.sample_every,
+            seed: self.seed,
+        }
+    }
+}

@@ -51,6 +51,9 @@ enum Command {
     /// Choose a learned model's gate floors, per joint, on validation trials only.
     #[cfg(feature = "lab")]
     GateFloor(args::GateFloorArgs),
+    /// Load `mocapd run` with N simulated garments for a while and measure it from outside.
+    #[cfg(feature = "lab")]
+    Soak(args::SoakArgs),
 }
 
 /// Exit code of a run stopped by SIGINT or SIGTERM (128 + SIGINT, the shell convention).
@@ -144,6 +147,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         #[cfg(feature = "lab")]
+        Command::Soak(args) => soak(&args),
+        #[cfg(feature = "lab")]
         Command::Simulate(args) => {
             let stop = interrupt_flag().context("installing the Ctrl-C handler")?;
             let outcome = mocap_lab::simulate::run(&(&args).into(), &stop)?;
@@ -155,6 +160,46 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             })
         }
     }
+}
+
+/// `mocapd soak`: one soak, or the capacity search; the figures on stdout (Markdown).
+#[cfg(feature = "lab")]
+fn soak(args: &args::SoakArgs) -> anyhow::Result<ExitCode> {
+    let stop = interrupt_flag().context("installing the Ctrl-C handler")?;
+    let exe = std::env::current_exe().context("finding the mocapd executable")?;
+    let options = args.options(exe);
+    match args.capacity {
+        Some(max) => {
+            let report = mocap_lab::soak::capacity(&options, max, &stop, |run| {
+                eprintln!(
+                    "soak: {} garments: {:.2} % of the frames due, {}",
+                    run.options.garments,
+                    100.0 * run.frame_ratio(),
+                    if run.sustained() {
+                        "sustained"
+                    } else {
+                        "not sustained"
+                    }
+                );
+            })?;
+            print!("{}", report.to_markdown());
+            if let Some(path) = &args.json {
+                report.write_json(path)?;
+            }
+        }
+        None => {
+            let report = mocap_lab::soak::soak(&options, &stop)?;
+            print!("{}", report.to_markdown());
+            if let Some(path) = &args.json {
+                report.write_json(path)?;
+            }
+        }
+    }
+    Ok(if stop.load(Ordering::Relaxed) {
+        ExitCode::from(EXIT_INTERRUPTED)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 /// `mocapd export`: the library converts, this writes the file and says what it wrote.

@@ -159,10 +159,13 @@ impl Metrics {
             // 1 ms to 1 s: the budget from a frame's time to its output is the jitter delay
             // (60 ms by default) plus processing.
             frame_latency: Histogram::new([
-                0.001, 0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.25, 0.5, 1.0,
+                0.001, 0.005, 0.01, 0.02, 0.04, 0.06, 0.061, 0.0625, 0.065, 0.07, 0.08, 0.1, 0.15,
+                0.25, 0.5, 1.0,
             ]),
+            // 10 µs to 33 ms (one frame period), fine enough for a p99 per scrape interval.
             frame_processing: Histogram::new([
-                1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2,
+                1e-5, 2e-5, 3e-5, 5e-5, 7.5e-5, 1e-4, 1.5e-4, 2e-4, 3e-4, 5e-4, 7.5e-4, 1e-3,
+                1.5e-3, 2e-3, 5e-3, 1e-2, 3.3e-2,
             ]),
             sensor_present: Family::default(),
             sensor_mag_rejected: Family::default(),

@@ -25,3 +25,4 @@ mod sim_support;
 mod simulate;
 mod simulate_benchmark;
 mod simulate_udp;
+mod soak;
