@@ -54,8 +54,12 @@ def files(path):
     yield open(path, "rb").read()
 
 
+def head(path, size=16 * 1024):
+    yield open(path, "rb").read(size)
+
+
 KINDS = {"file": files, "bvh-head": bvh_head, "hex": hex_blocks, "vectors": vector_datagrams,
-         "stream": streams}
+         "stream": streams, "head": head}
 
 
 def main():

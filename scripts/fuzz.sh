@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Runs every cargo-fuzz target in fuzz/ for a bounded time and fails if any of them finds a
 # crash (a panic, a failed assertion, a sanitizer report, a timeout or running out of
-# memory). From a clean clone: installs cargo-fuzz if it is missing (about 6 minutes of
+# memory). From a clean clone: installs cargo-fuzz if it is missing (about 1 minute of
 # building here), copies the seed corpora from the repository's fixtures (fuzz/seeds.txt),
 # builds all targets once, then fuzzes each for FUZZ_SECONDS.
 #
-#   scripts/fuzz.sh                    # every target, 60 s each
+#   scripts/fuzz.sh                    # every target, 60 s each, one per core at a time
 #   FUZZ_SECONDS=10 scripts/fuzz.sh bvh datagram
+#   FUZZ_JOBS=1 scripts/fuzz.sh         # one target at a time
 #
 # Needs the nightly toolchain (libFuzzer's instrumentation is nightly-only); `+nightly`
 # overrides the stable toolchain that rust-toolchain.toml pins for the rest of the project.
@@ -30,7 +31,8 @@ fi
 if ! cargo "+$toolchain" fuzz --version >/dev/null 2>&1; then
     echo "fuzz.sh: installing cargo-fuzz"
     started=$SECONDS
-    cargo install cargo-fuzz --locked
+    # Unoptimised (--debug): it only drives cargo, and builds in a fraction of the time.
+    cargo install cargo-fuzz --locked --debug
     echo "fuzz.sh: cargo-fuzz installed in $((SECONDS - started)) s"
 fi
 
@@ -45,16 +47,53 @@ started=$SECONDS
 cargo "+$toolchain" fuzz build --sanitizer "$sanitizer" --target-dir "$target_dir"
 echo "fuzz.sh: built ${#targets[@]} targets in $((SECONDS - started)) s"
 
-failed=()
-for target in "${targets[@]}"; do
-    echo "fuzz.sh: $target for ${seconds} s"
-    # -timeout: one input running 10 s is a hang; -rss_limit_mb: the machine's memory is
-    # shared. libFuzzer exits non-zero on a crash and writes the input to artifacts/.
-    if ! cargo "+$toolchain" fuzz run "$target" --sanitizer "$sanitizer" \
+# One target per core at a time; each writes its own log, printed when it ends.
+jobs="${FUZZ_JOBS:-$(nproc)}"
+logs="$target_dir/logs"
+mkdir -p "$logs"
+run_target() {
+    local target="$1"
+    # -timeout: one input running 10 s is a hang; -rss_limit_mb: memory really used (the
+    # machine's is shared); -malloc_limit_mb: one allocation above 4200 MiB. The mcap crate
+    # reserves (without touching) a string's declared u32 length before reading it, up to
+    # 4 GiB of address space for a corrupt file: that is not a crash, memory used is. libFuzzer
+    # exits non-zero on a crash and writes the input to artifacts/.
+    cargo "+$toolchain" fuzz run "$target" --sanitizer "$sanitizer" \
         --target-dir "$target_dir" -- \
-        -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1; then
-        failed+=("$target")
-    fi
+        -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=4200 \
+        -print_final_stats=1 \
+        >"$logs/$target.log" 2>&1
+}
+declare -A running=()
+failed=()
+reap() {
+    local pid target
+    for pid in "${!running[@]}"; do
+        if ! kill -0 "$pid" 2>/dev/null; then
+            target="${running[$pid]}"
+            if wait "$pid"; then
+                echo "fuzz.sh: $target: no crash ($(grep -m1 -o 'stat::number_of_executed_units: *[0-9]*' "$logs/$target.log" | grep -o '[0-9]*$' || echo '?') runs)"
+            else
+                failed+=("$target")
+                echo "fuzz.sh: $target FAILED; its log:" >&2
+                tail -n 40 "$logs/$target.log" >&2
+            fi
+            unset "running[$pid]"
+        fi
+    done
+}
+for target in "${targets[@]}"; do
+    while [ "${#running[@]}" -ge "$jobs" ]; do
+        sleep 1
+        reap
+    done
+    echo "fuzz.sh: $target for ${seconds} s"
+    run_target "$target" &
+    running[$!]="$target"
+done
+while [ "${#running[@]}" -gt 0 ]; do
+    sleep 1
+    reap
 done
 
 if [ "${#failed[@]}" -gt 0 ]; then

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Every test of mocapd, from a fresh clone: installs what it needs (the Python venv for the
-# training tests and the independent MCAP reader), then runs the Rust and Python suites and,
-# as root, installs the Debian package for real (scripts/package-test.sh).
+# training tests and the independent MCAP reader), then runs the Rust and Python suites, every
+# fuzz target for a bounded time (scripts/fuzz.sh) and, as root, installs the Debian package
+# for real (scripts/package-test.sh).
 # Under CI=true, tests that need ../shared/data fail when it is missing instead of skipping.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -11,6 +12,20 @@ export MOCAP_PYTHON="$PWD/.venv/bin/python"
 
 cargo test --workspace --locked
 "$MOCAP_PYTHON" -m pytest -q training/tests
+
+# Every cargo-fuzz target for a bounded time (FUZZ_SECONDS each, 60 by default, one target
+# per core at a time; nightly toolchain, cargo-fuzz installed if missing).
+# FUZZ_SECONDS=0 skips it outside CI.
+if [[ "${FUZZ_SECONDS:-60}" == "0" && "${CI:-}" != "true" ]]; then
+    echo "test-all: NOTICE: FUZZ_SECONDS=0: scripts/fuzz.sh did not run"
+elif rustup run nightly rustc --version >/dev/null 2>&1; then
+    ./scripts/fuzz.sh
+elif [[ "${CI:-}" == "true" ]]; then
+    echo "test-all: the nightly toolchain is missing (rustup toolchain install nightly); CI=true requires the fuzz run" >&2
+    exit 1
+else
+    echo "test-all: NOTICE: no nightly toolchain: scripts/fuzz.sh did not run"
+fi
 
 # The Debian package, installed for real from the test build (needs root for dpkg).
 if [[ $(id -u) -eq 0 ]] && command -v dpkg >/dev/null; then

@@ -18,8 +18,9 @@ use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::time::{Duration, Instant};
 
 use mocap_kinematics::Skeleton;
@@ -291,15 +292,21 @@ fn drive(
     stop: &AtomicBool,
 ) -> Result<SoakReport, LabError> {
     service.wait_ready(http_addr)?;
+    let ready = Arc::new(AtomicUsize::new(0));
     let (queues, producers): (Vec<_>, Vec<_>) = (1..=options.garments)
         .map(|id| {
             let (send, receive) = sync_channel(AHEAD_DATAGRAMS);
-            let producer = start_garment(options, skeleton, id, send);
+            let producer = start_garment(options, skeleton, id, send, Arc::clone(&ready));
             (receive, producer)
         })
         .unzip();
-    // Let the simulators run ahead before the clock starts.
-    std::thread::sleep(Duration::from_millis(500));
+    // The clock starts when every simulator has filled its queue (or finished): a short
+    // run is then wholly simulated before it is sent, and a long one keeps that lead.
+    while ready.load(Ordering::Relaxed) < usize::from(options.garments)
+        && !stop.load(Ordering::Relaxed)
+    {
+        std::thread::sleep(Duration::from_millis(20));
+    }
     let done = AtomicBool::new(false);
     let (sent, samples) = std::thread::scope(|scope| {
         let sender = scope.spawn(|| {
@@ -581,6 +588,7 @@ fn start_garment(
     skeleton: &Skeleton,
     id: u16,
     queue: SyncSender<(u64, Vec<u8>)>,
+    ready: Arc<AtomicUsize>,
 ) -> std::thread::JoinHandle<Result<(), LabError>> {
     let subject = Subject::generate(u32::from(id - 1) % 12 + 1, 0);
     let seed = options.seed.wrapping_add(u64::from(id));
@@ -593,18 +601,34 @@ fn start_garment(
     std::thread::spawn(move || {
         let _ = pin_away_from(service_cpu);
         let epoch = spec.epoch_ns;
-        let sim = Simulation::new(spec, &skeleton, motion)
-            .map_err(|e| LabError::Soak(format!("soak garment {id}: {e}")))?;
-        for event in sim {
-            if let Event::Datagram(d) = event
-                && queue
-                    .send((d.receive_time_ns.saturating_sub(epoch), d.bytes))
-                    .is_err()
-            {
-                break; // the sender stopped
-            }
+        let sim = Simulation::new(spec, &skeleton, motion);
+        let mut full = false;
+        let result = sim
+            .map_err(|e| LabError::Soak(format!("soak garment {id}: {e}")))
+            .map(|sim| {
+                for event in sim {
+                    let Event::Datagram(d) = event else { continue };
+                    let item = (d.receive_time_ns.saturating_sub(epoch), d.bytes);
+                    let sent = match queue.try_send(item) {
+                        Ok(()) => Ok(()),
+                        Err(TrySendError::Full(item)) => {
+                            if !full {
+                                full = true;
+                                ready.fetch_add(1, Ordering::Relaxed);
+                            }
+                            queue.send(item).map_err(|_| ())
+                        }
+                        Err(TrySendError::Disconnected(_)) => Err(()),
+                    };
+                    if sent.is_err() {
+                        break; // the sender stopped
+                    }
+                }
+            });
+        if !full {
+            ready.fetch_add(1, Ordering::Relaxed);
         }
-        Ok(())
+        result
     })
 }
 

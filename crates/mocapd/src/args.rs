@@ -88,6 +88,10 @@ pub struct RunArgs {
     /// Drive a VMC protocol receiver (VSeeFace, Warudo, …) at this address.
     #[arg(long, value_name = "HOST:PORT")]
     pub vmc: Option<SocketAddr>,
+    /// Drive VRChat's full-body IK with OSC trackers at this address (VRChat listens on
+    /// 127.0.0.1:9000); which trackers and the wearer's height: [output.vrchat].
+    #[arg(long, value_name = "HOST:PORT")]
+    pub vrchat: Option<SocketAddr>,
     /// Do not write joint angles to stdout.
     #[arg(long)]
     pub quiet: bool,
@@ -139,6 +143,9 @@ impl RunArgs {
             .extend(self.udp_out.iter().copied());
         if let Some(vmc) = self.vmc {
             config.output.vmc = Some(vmc);
+        }
+        if let Some(vrchat) = self.vrchat {
+            config.output.vrchat.target = Some(vrchat);
         }
         if self.quiet {
             config.output.stdout = false;
@@ -242,6 +249,9 @@ pub struct DemoArgs {
     /// Drive a VMC protocol receiver (VSeeFace, Warudo, …) at this address.
     #[arg(long, value_name = "HOST:PORT")]
     pub vmc: Option<SocketAddr>,
+    /// Drive VRChat's full-body IK with OSC trackers at this address.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub vrchat: Option<SocketAddr>,
     /// The estimator.
     #[command(flatten)]
     pub estimator: EstimatorArgs,

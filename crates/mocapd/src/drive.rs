@@ -118,6 +118,9 @@ pub fn demo(args: &crate::args::DemoArgs) -> anyhow::Result<()> {
     if let Some(vmc) = args.vmc {
         config.output.vmc = Some(vmc);
     }
+    if let Some(vrchat) = args.vrchat {
+        config.output.vrchat.target = Some(vrchat);
+    }
     config.validate()?;
     let skeleton = config.load_skeleton()?;
     let estimator = mocap_service::models::configured_estimator(&config, &skeleton)?;

@@ -35,6 +35,17 @@ pub(crate) enum Item {
     },
 }
 
+/// The longest record (or decompressed chunk) a reader accepts in a file of `file_len`
+/// bytes: 64 times the file, at least 64 MiB, at most 4 GiB. A corrupt length field then
+/// becomes an error instead of a request for gigabytes (found by the `recording_reader` fuzz
+/// target: a 44 kB file asked for 10 GB); mocapd's own chunks are about 1 MiB decompressed.
+pub(crate) fn record_length_limit(file_len: u64) -> usize {
+    const FLOOR: u64 = 64 << 20;
+    const CEILING: u64 = 4 << 30;
+    let limit = file_len.saturating_mul(64).clamp(FLOOR, CEILING);
+    usize::try_from(limit).unwrap_or(usize::MAX)
+}
+
 /// Data-section records of an MCAP byte stream, chunks decompressed on the way.
 pub(crate) struct LinearRecords<R> {
     source: R,
@@ -44,10 +55,13 @@ pub(crate) struct LinearRecords<R> {
 }
 
 impl<R: Read> LinearRecords<R> {
-    pub(crate) fn new(source: R, keep_data: bool) -> Self {
+    /// Read `source`, a file of `file_len` bytes.
+    pub(crate) fn new(source: R, file_len: u64, keep_data: bool) -> Self {
         // The end magic of a complete file is checked; a truncated one ends in an error,
         // which is how the caller learns where the readable part ends.
-        let options = LinearReaderOptions::default().with_validate_chunk_crcs(true);
+        let options = LinearReaderOptions::default()
+            .with_validate_chunk_crcs(true)
+            .with_record_length_limit(record_length_limit(file_len));
         Self {
             source,
             reader: LinearReader::new_with_options(options),
@@ -84,6 +98,18 @@ impl<R: Read> LinearRecords<R> {
                     }
                 }
                 LinearReadEvent::Record { opcode, data } => {
+                    // Only the records a recording reader uses are parsed: parsing costs,
+                    // and the mcap crate reserves a string's declared length before it reads
+                    // it (up to 4 GiB of address space for a corrupt one).
+                    use mcap::records::op;
+                    let wanted = [op::SCHEMA, op::CHANNEL, op::MESSAGE, op::METADATA];
+                    if opcode == op::DATA_END {
+                        // The summary repeats what the data section said: stop at its start.
+                        return None;
+                    }
+                    if !wanted.contains(&opcode) {
+                        continue;
+                    }
                     let record = match mcap::parse_record(opcode, data) {
                         Ok(record) => record,
                         Err(error) => return Some(Err(error.to_string())),
@@ -114,8 +140,6 @@ impl<R: Read> LinearRecords<R> {
                             name: metadata.name,
                             entries: metadata.metadata,
                         },
-                        // The summary repeats what the data section said: stop at its start.
-                        Record::DataEnd(_) => return None,
                         _ => continue,
                     };
                     return Some(Ok(item));

@@ -14,7 +14,7 @@ use mcap::sans_io::{
 use mcap::sans_io::indexed_reader::ReadOrder;
 
 use super::error::RecordingError;
-use super::linear::{Item, LinearRecords};
+use super::linear::{Item, LinearRecords, record_length_limit};
 
 /// One message read back.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -68,6 +68,8 @@ pub struct RecordingReader {
     metadata: Vec<(String, BTreeMap<String, String>)>,
     truncation: Option<Truncation>,
     file_order_is_time_order: bool,
+    /// Its size when opened: bounds what a record may claim to need.
+    file_len: u64,
 }
 
 impl RecordingReader {
@@ -84,15 +86,22 @@ impl RecordingReader {
         if !starts_with_magic {
             return Err(RecordingError::NotMcap { path });
         }
-        match read_summary(&mut file) {
-            Some(summary) if summary.stats.is_some() => Self::from_summary(path, file, summary),
-            _ => Self::from_scan(path, file),
+        let file_len = file
+            .metadata()
+            .map_err(|e| RecordingError::io(&path, "stat", e))?
+            .len();
+        match read_summary(&mut file, file_len) {
+            Some(summary) if summary.stats.is_some() => {
+                Self::from_summary(path, file, file_len, summary)
+            }
+            _ => Self::from_scan(path, file, file_len),
         }
     }
 
     fn from_summary(
         path: PathBuf,
         mut file: File,
+        file_len: u64,
         summary: mcap::Summary,
     ) -> Result<Self, RecordingError> {
         let counts = summary
@@ -113,7 +122,7 @@ impl RecordingReader {
         topics.sort_by(|a, b| a.name.cmp(&b.name));
         let mut metadata = Vec::with_capacity(summary.metadata_indexes.len());
         for index in &summary.metadata_indexes {
-            metadata.push(read_metadata(&path, &mut file, index)?);
+            metadata.push(read_metadata(&path, &mut file, file_len, index)?);
         }
         Ok(Self {
             path,
@@ -122,13 +131,15 @@ impl RecordingReader {
             metadata,
             truncation: None,
             file_order_is_time_order: true,
+            file_len,
         })
     }
 
-    fn from_scan(path: PathBuf, mut file: File) -> Result<Self, RecordingError> {
+    fn from_scan(path: PathBuf, mut file: File, file_len: u64) -> Result<Self, RecordingError> {
         file.seek(SeekFrom::Start(0))
             .map_err(|e| RecordingError::io(&path, "seek", e))?;
-        let mut records = LinearRecords::new(BufReader::with_capacity(1 << 16, file), false);
+        let mut records =
+            LinearRecords::new(BufReader::with_capacity(1 << 16, file), file_len, false);
         let mut schemas: HashMap<u16, String> = HashMap::new();
         let mut channels: BTreeMap<u16, TopicInfo> = BTreeMap::new();
         let mut metadata = Vec::new();
@@ -177,6 +188,7 @@ impl RecordingReader {
             metadata,
             truncation,
             file_order_is_time_order,
+            file_len,
         })
     }
 
@@ -239,7 +251,9 @@ impl RecordingReader {
                 Source::Sorted(Vec::new().into_iter())
             }
             Some(summary) => {
-                let mut options = IndexedReaderOptions::new().with_order(ReadOrder::LogTime);
+                let mut options = IndexedReaderOptions::new()
+                    .with_order(ReadOrder::LogTime)
+                    .with_record_length_limit(record_length_limit(self.file_len));
                 if let Some(wanted) = &wanted {
                     options = options.include_topics(wanted.iter().cloned());
                 }
@@ -259,7 +273,11 @@ impl RecordingReader {
             }
             None => {
                 let mut linear = Linear {
-                    records: LinearRecords::new(BufReader::with_capacity(1 << 16, file), true),
+                    records: LinearRecords::new(
+                        BufReader::with_capacity(1 << 16, file),
+                        self.file_len,
+                        true,
+                    ),
                     topics: HashMap::new(),
                     wanted,
                 };
@@ -416,10 +434,11 @@ fn next_indexed(
 }
 
 /// The summary, or `None` when the file has no valid footer or summary.
-fn read_summary(file: &mut File) -> Option<mcap::Summary> {
-    let size = file.metadata().ok()?.len();
-    let mut reader =
-        SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(size));
+fn read_summary(file: &mut File, size: u64) -> Option<mcap::Summary> {
+    let options = SummaryReaderOptions::default()
+        .with_file_size(size)
+        .with_record_length_limit(record_length_limit(size));
+    let mut reader = SummaryReader::new_with_options(options);
     while let Some(event) = reader.next_event() {
         match event.ok()? {
             SummaryReadEvent::ReadRequest(need) => {
@@ -438,13 +457,18 @@ fn read_summary(file: &mut File) -> Option<mcap::Summary> {
 fn read_metadata(
     path: &Path,
     file: &mut File,
+    file_len: u64,
     index: &mcap::records::MetadataIndex,
 ) -> Result<(String, BTreeMap<String, String>), RecordingError> {
     // The index covers the whole record: opcode (1 byte), length (8), then the body.
     const PREFIX: usize = 9;
+    let inside_file = index
+        .offset
+        .checked_add(index.length)
+        .is_some_and(|end| end <= file_len);
     let length = usize::try_from(index.length)
         .ok()
-        .filter(|&l| l > PREFIX && l < 1 << 30)
+        .filter(|&l| l > PREFIX && inside_file)
         .ok_or_else(|| RecordingError::mcap(path, mcap::McapError::BadIndex))?;
     let mut bytes = vec![0u8; length];
     file.seek(SeekFrom::Start(index.offset))

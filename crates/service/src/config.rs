@@ -333,6 +333,8 @@ pub struct OutputConfig {
     /// Drive a VMC protocol receiver (VSeeFace, Warudo, the Blender and Unity add-ons) at
     /// this address: one OSC bundle per frame (docs/output.md, "VMC").
     pub vmc: Option<SocketAddr>,
+    /// Drive VRChat's full-body IK with OSC trackers (docs/output.md, "VRChat").
+    pub vrchat: VrchatConfig,
 }
 
 impl Default for OutputConfig {
@@ -342,6 +344,30 @@ impl Default for OutputConfig {
             jsonl: None,
             udp_targets: Vec::new(),
             vmc: None,
+            vrchat: VrchatConfig::default(),
+        }
+    }
+}
+
+/// `[output.vrchat]`: VRChat OSC trackers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VrchatConfig {
+    /// VRChat's OSC input (127.0.0.1:9000 on the PC that runs it); none: off.
+    pub target: Option<SocketAddr>,
+    /// The trackers sent, as trackers 1, 2, … in this order (at most 8; hip, chest,
+    /// left_foot, right_foot, left_knee, right_knee, left_elbow, right_elbow).
+    pub trackers: Vec<crate::vrchat::Tracker>,
+    /// The wearer's height, metres: the skeleton's positions are scaled to it.
+    pub user_height_m: f64,
+}
+
+impl Default for VrchatConfig {
+    fn default() -> Self {
+        Self {
+            target: None,
+            trackers: crate::vrchat::Tracker::DEFAULT.to_vec(),
+            user_height_m: 1.7,
         }
     }
 }

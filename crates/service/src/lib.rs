@@ -7,7 +7,7 @@
 //! HMAC tag and replay window, docs/protocol.md), counted by what became of it, and given to
 //! its garment's pipeline. The frame loop wakes at each frame's due time (30 fps, frame time
 //! plus the jitter delay) and sends the frames to the outputs (stdout and file JSON lines,
-//! UDP, the VMC protocol for avatar apps ([`vmc`]); each on its own thread behind a bounded queue, [`OutputWorker`]), to the MCAP
+//! UDP, the VMC protocol for avatar apps ([`vmc`]), VRChat OSC trackers ([`vrchat`]); each on its own thread behind a bounded queue, [`OutputWorker`]), to the MCAP
 //! recording (`mocap-recording`, on its own writer thread) and to the metrics. Nothing that
 //! is slow — a full queue, a dead output, a full disk — ever blocks the socket or the frame
 //! loop: it is dropped and counted instead.
@@ -44,6 +44,7 @@ pub mod sink;
 mod socket;
 mod status;
 pub mod vmc;
+pub mod vrchat;
 
 pub use config::{Config, ConfigError, GarmentConfig, Secret};
 pub use http::{ApiState, Command};

@@ -1,5 +1,5 @@
 //! The joint-angle outputs of `[output]` (docs/output.md): JSON lines on stdout and/or a
-//! file, one JSON datagram per frame to UDP targets, one VMC bundle per frame ([`crate::vmc`]). Each is a [`Sink`] on its own
+//! file, one JSON datagram per frame to UDP targets, one VMC bundle per frame ([`crate::vmc`]), VRChat OSC trackers ([`crate::vrchat`]). Each is a [`Sink`] on its own
 //! [`OutputWorker`] thread, so a stalled terminal, a slow disk or a dead UDP target never
 //! holds up the frame loop.
 
@@ -118,6 +118,15 @@ pub fn open(output: &OutputConfig) -> Result<Vec<OutputWorker>, String> {
     if let Some(target) = output.vmc {
         let sink = crate::vmc::VmcSink::new(target)
             .map_err(|e| format!("cannot open the VMC output socket: {e}"))?;
+        sinks.push(Box::new(sink));
+    }
+    if let Some(target) = output.vrchat.target {
+        let sink = crate::vrchat::VrchatSink::new(
+            target,
+            output.vrchat.trackers.clone(),
+            output.vrchat.user_height_m,
+        )
+        .map_err(|e| format!("cannot open the VRChat output socket: {e}"))?;
         sinks.push(Box::new(sink));
     }
     sinks

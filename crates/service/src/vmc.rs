@@ -58,6 +58,43 @@ pub fn to_unity_rotation(q: &UnitQuaternion<f64>) -> [f32; 4] {
     [q.j as f32, -q.k as f32, -q.i as f32, q.w as f32]
 }
 
+/// A UDP socket that sends OSC packets to one receiver, for the OSC outputs (VMC, VRChat).
+pub(crate) struct OscSocket {
+    socket: UdpSocket,
+    target: SocketAddr,
+    /// The output's name in error messages.
+    what: &'static str,
+}
+
+impl OscSocket {
+    /// A non-blocking socket on an ephemeral port of `target`'s address family: a full
+    /// socket buffer drops the packet (counted) rather than stall the output's worker.
+    pub(crate) fn new(target: SocketAddr, what: &'static str) -> std::io::Result<Self> {
+        let bind: SocketAddr = if target.is_ipv4() {
+            ([0, 0, 0, 0], 0).into()
+        } else {
+            ([0u16; 8], 0).into()
+        };
+        let socket = UdpSocket::bind(bind)?;
+        socket.set_nonblocking(true)?;
+        Ok(Self {
+            socket,
+            target,
+            what,
+        })
+    }
+
+    /// Encode and send one packet.
+    pub(crate) fn send(&self, packet: &OscPacket) -> Result<(), String> {
+        let bytes =
+            rosc::encoder::encode(packet).map_err(|e| format!("{} output: {e}", self.what))?;
+        self.socket
+            .send_to(&bytes, self.target)
+            .map(|_| ())
+            .map_err(|e| format!("{} output to {}: {e}", self.what, self.target))
+    }
+}
+
 /// What the sink knows of a garment's skeleton.
 struct Rig {
     skeleton: Arc<Skeleton>,
@@ -68,8 +105,7 @@ struct Rig {
 
 /// The VMC output.
 pub struct VmcSink {
-    socket: UdpSocket,
-    target: SocketAddr,
+    socket: OscSocket,
     /// The garment that drives the avatar: the first heard.
     garment: Option<u16>,
     first_time_ns: Option<u64>,
@@ -82,17 +118,8 @@ pub struct VmcSink {
 impl VmcSink {
     /// A sink sending to `target` from an ephemeral port of the matching address family.
     pub fn new(target: SocketAddr) -> std::io::Result<Self> {
-        let bind: SocketAddr = if target.is_ipv4() {
-            ([0, 0, 0, 0], 0).into()
-        } else {
-            ([0u16; 8], 0).into()
-        };
-        let socket = UdpSocket::bind(bind)?;
-        // A full socket buffer drops the bundle (counted) rather than stall the worker.
-        socket.set_nonblocking(true)?;
         Ok(Self {
-            socket,
-            target,
+            socket: OscSocket::new(target, "VMC")?,
             garment: None,
             first_time_ns: None,
             rig: None,
@@ -196,14 +223,10 @@ impl Sink for VmcSink {
     }
 
     fn send(&mut self, frame: &OutputFrame) -> Result<(), String> {
-        let Some(packet) = self.bundle(frame) else {
-            return Ok(());
-        };
-        let bytes = rosc::encoder::encode(&packet).map_err(|e| format!("VMC output: {e}"))?;
-        self.socket
-            .send_to(&bytes, self.target)
-            .map(|_| ())
-            .map_err(|e| format!("VMC output to {}: {e}", self.target))
+        match self.bundle(frame) {
+            Some(packet) => self.socket.send(&packet),
+            None => Ok(()),
+        }
     }
 }
 

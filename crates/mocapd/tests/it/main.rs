@@ -9,7 +9,9 @@ mod bvh_support;
 mod cli_support;
 mod export_bvh;
 mod gate_floor;
+mod osc_support;
 mod output_vmc;
+mod output_vrchat;
 mod recording_schemas;
 #[path = "../../../recording/tests/it/recording_support.rs"]
 mod recording_support;

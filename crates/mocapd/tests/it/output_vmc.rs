@@ -4,11 +4,10 @@
 //! frame and composed down the hips-rooted tree, are the sent joint angles to 0.01°.
 
 use std::collections::HashMap;
-use std::io::{BufRead, BufReader, Read};
-use std::process::{Command, Stdio};
 use std::sync::Arc;
 
 use crate::bvh_support::{largest_difference_deg, python_with};
+use crate::osc_support::OscReceiver;
 use mocap_kinematics::{Skeleton, from_euler_zyx_deg};
 use mocap_pipeline::{JointAngle, JointFrame};
 use mocap_service::vmc::VmcSink;
@@ -59,19 +58,8 @@ fn python_osc_receives_the_pose_in_unitys_frame() {
         return;
     };
     let frames = 40;
-    let script = mocap_testdata::workspace_root().join("tests/python/vmc_receiver.py");
-    let mut receiver = Command::new(&python)
-        .arg(&script)
-        .arg(frames.to_string())
-        .arg("10")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start vmc_receiver.py");
-    let mut stdout = BufReader::new(receiver.stdout.take().unwrap());
-    let mut port = String::new();
-    stdout.read_line(&mut port).unwrap();
-    let port: u16 = port.trim().parse().expect("the receiver prints its port");
+    let receiver = OscReceiver::start(&python, frames);
+    let port = receiver.port;
 
     let skeleton = Arc::new(Skeleton::default_13());
     let worker = OutputWorker::spawn(
@@ -120,18 +108,7 @@ fn python_osc_receives_the_pose_in_unitys_frame() {
         (frames as u64, 0, 0)
     );
 
-    let mut json = String::new();
-    stdout.read_to_string(&mut json).unwrap();
-    let status = receiver.wait().unwrap();
-    let mut stderr = String::new();
-    receiver
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut stderr)
-        .unwrap();
-    assert!(status.success(), "vmc_receiver.py: {stderr}");
-    let bundles: Vec<Vec<(String, Vec<serde_json::Value>)>> = serde_json::from_str(&json).unwrap();
+    let bundles: Vec<Vec<(String, Vec<serde_json::Value>)>> = receiver.finish();
     assert_eq!(bundles.len(), frames);
 
     let mut got = Vec::new();

@@ -6,7 +6,7 @@
 use std::net::UdpSocket;
 use std::process::{Command, Stdio};
 use std::sync::atomic::AtomicBool;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use mocap_kinematics::Skeleton;
 use mocap_lab::simulate::udp::{live_epoch_ns, stream};
@@ -55,11 +55,14 @@ fn a_killed_recording_loses_at_most_about_a_second() {
     let mut child = start(&record, port);
     std::thread::sleep(Duration::from_millis(300));
     let streamer = stream_trial(port, 20.0);
-    // Let it record for ~4 s of data, then kill it without warning.
-    let started = Instant::now();
-    std::thread::sleep(Duration::from_millis(4500));
+    // Let it record for ~4 s of data (the stream starts on the next whole second), then
+    // kill it without warning.
+    std::thread::sleep(Duration::from_millis(5000));
     child.kill().expect("SIGKILL");
-    let killed_after = started.elapsed().as_secs_f64();
+    let killed_at_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
     child.wait().unwrap();
     let reader = RecordingReader::open(&record).expect("a killed recording still opens");
     assert!(
@@ -67,21 +70,28 @@ fn a_killed_recording_loses_at_most_about_a_second() {
         "a killed recording has no summary"
     );
     let datagrams = reader.message_count(topic::GARMENT_DATAGRAM.name);
-    // The garment sends 5 nodes × 50 datagrams/s; the streamer started at `started`.
-    let sent_before_kill = (killed_after - 0.05) * 250.0;
-    let kept = datagrams as f64 / sent_before_kill;
-    assert!(
-        datagrams as f64 >= (killed_after - 1.3) * 250.0,
-        "kept {datagrams} of ~{sent_before_kill:.0} datagrams ({kept:.2})"
-    );
     // Every message up to the last readable one is intact and in order.
     let times: Vec<u64> = reader
         .messages(Some(&[topic::GARMENT_DATAGRAM.name]))
         .unwrap()
-        .map(|m| m.expect("readable").log_time_ns)
+        .map(|m| m.expect("readable").publish_time_ns)
         .collect();
     assert_eq!(times.len() as u64, datagrams);
     assert!(times.windows(2).all(|w| w[0] <= w[1]));
+    let (first, last) = (times[0], *times.last().unwrap());
+    // At most about a second lost: the writer closes and syncs its chunk every second.
+    let lost_s = killed_at_ns.saturating_sub(last) as f64 * 1e-9;
+    assert!(
+        lost_s <= 1.3,
+        "the last {lost_s:.2} s before the kill were lost ({datagrams} datagrams kept)"
+    );
+    // And nothing before that: the garment sends 5 nodes × 50 datagrams/s.
+    let kept_s = (last - first) as f64 * 1e-9;
+    assert!(kept_s >= 2.5, "only {kept_s:.2} s kept");
+    assert!(
+        datagrams as f64 >= 0.95 * 250.0 * kept_s,
+        "{datagrams} datagrams in {kept_s:.2} s"
+    );
     drop(streamer);
     let _ = std::fs::remove_file(&record);
 }

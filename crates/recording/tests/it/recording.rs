@@ -464,3 +464,38 @@ fn a_header_only_file_cut_anywhere_is_read_without_panic() {
     }
     assert_eq!(previous_count, 20);
 }
+
+#[test]
+fn a_record_claiming_gigabytes_is_an_error_not_an_allocation() {
+    // Found by the recording_reader fuzz target: a 29 kB cut of the golden live recording
+    // whose record length field says 10 GB; the reader once allocated that much. Now the
+    // scan stops there, reports why, and everything before it stays readable.
+    let path = mocap_testdata::workspace_root()
+        .join("crates/recording/tests/fixtures/fuzz/record_length_10gb.mcap");
+    let reader = RecordingReader::open(&path).unwrap();
+    assert!(!reader.is_indexed());
+    let reason = &reader.truncation().expect("the scan stops early").reason;
+    assert!(reason.contains("exceeds limit"), "{reason}");
+    assert!(!reader.metadata_records().is_empty(), "{reason}");
+    let streamed = reader.messages(None).unwrap().count();
+    assert!(streamed < 1000, "{streamed}");
+    // Replay refuses it in one line (its recorded config is cut short too).
+    let error = mocap_recording::replay::ReplayInput::open(&path)
+        .err()
+        .expect("not a replayable recording")
+        .to_string();
+    assert_eq!(error.lines().count(), 1, "{error}");
+}
+
+#[test]
+fn records_a_reader_does_not_use_are_not_parsed() {
+    // Found by the recording_reader fuzz target: an attachment index in the data section
+    // whose name claims 2.4 GB, which the mcap crate reserves before reading. The scan now
+    // skips records it has no use for, and reads on past it.
+    let path = mocap_testdata::workspace_root()
+        .join("crates/recording/tests/fixtures/fuzz/attachment_index_4gb_string.mcap");
+    let reader = RecordingReader::open(&path).unwrap();
+    assert!(!reader.is_indexed());
+    assert!(!reader.topics().is_empty());
+    assert!(reader.messages(None).unwrap().count() > 0);
+}

@@ -92,3 +92,42 @@ fn secrets_never_print_and_the_new_sections_are_checked() {
     )
     .unwrap();
 }
+
+#[test]
+fn vrchat_trackers_are_named_distinct_and_at_most_eight() {
+    let parse = |text: &str| Config::parse(text, Path::new("x.toml"));
+    let config = parse(
+        "[output.vrchat]\ntarget = \"127.0.0.1:9000\"\ntrackers = [\"hip\", \"left_knee\"]\nuser_height_m = 1.8\n",
+    )
+    .unwrap();
+    assert_eq!(
+        config.output.vrchat.trackers,
+        [
+            crate::vrchat::Tracker::Hip,
+            crate::vrchat::Tracker::LeftKnee
+        ]
+    );
+    assert_eq!(
+        config.output.vrchat.target,
+        Some("127.0.0.1:9000".parse().unwrap())
+    );
+    let e = parse("[output.vrchat]\ntrackers = [\"hip\", \"hip\"]\n")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("output.vrchat.trackers") && e.contains("distinct"),
+        "{e}"
+    );
+    let e = parse("[output.vrchat]\ntrackers = []\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("output.vrchat.trackers"), "{e}");
+    let e = parse("[output.vrchat]\ntrackers = [\"tail\"]\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("tail"), "{e}");
+    let e = parse("[output.vrchat]\nuser_height_m = 17\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("output.vrchat.user_height_m"), "{e}");
+}

@@ -86,7 +86,38 @@ impl Config {
             });
         }
         self.validate_garments()?;
+        self.validate_vrchat()?;
         self.validate_http()
+    }
+
+    /// `[output.vrchat]`: 1–8 distinct trackers and a human height.
+    fn validate_vrchat(&self) -> Result<(), ConfigError> {
+        let vrchat = &self.output.vrchat;
+        let names = || {
+            let names: Vec<&str> = vrchat.trackers.iter().map(|t| t.name()).collect();
+            format!("[{}]", names.join(", "))
+        };
+        let distinct: std::collections::BTreeSet<_> =
+            vrchat.trackers.iter().map(|t| t.name()).collect();
+        if vrchat.trackers.is_empty()
+            || vrchat.trackers.len() > 8
+            || distinct.len() != vrchat.trackers.len()
+        {
+            return Err(ConfigError::Invalid {
+                key: "output.vrchat.trackers",
+                value: names(),
+                expected: "1 to 8 distinct trackers",
+            });
+        }
+        let height = vrchat.user_height_m;
+        if !(height.is_finite() && (0.5..=2.6).contains(&height)) {
+            return Err(ConfigError::Invalid {
+                key: "output.vrchat.user_height_m",
+                value: height.to_string(),
+                expected: "a height in metres, 0.5 to 2.6",
+            });
+        }
+        Ok(())
     }
 
     /// `[[garments]]`: distinct ids, keys of 64 hex digits, and `network.garment_id` (when
