@@ -308,10 +308,13 @@ fn drive(
         std::thread::sleep(Duration::from_millis(20));
     }
     let done = AtomicBool::new(false);
+    // Set when the service cannot be scraped any more: the sender stops too.
+    let abort = AtomicBool::new(false);
     let (sent, samples) = std::thread::scope(|scope| {
         let sender = scope.spawn(|| {
             let _ = pin_away_from(options.service_cpu);
-            let result = send_paced(queues, garment_addr, stop);
+            let should_stop = || stop.load(Ordering::Relaxed) || abort.load(Ordering::Relaxed);
+            let result = send_paced(queues, garment_addr, should_stop);
             done.store(true, Ordering::Relaxed);
             result
         });
@@ -334,7 +337,14 @@ fn drive(
                 // The last frames leave after the jitter delay.
                 std::thread::sleep(Duration::from_millis(300));
             }
-            let scrape = Scrape::take(http_addr, service.pid(), garment_addr.port())?;
+            let scrape = match Scrape::take(http_addr, service.pid(), garment_addr.port()) {
+                Ok(scrape) => scrape,
+                Err(error) => {
+                    abort.store(true, Ordering::Relaxed);
+                    let _ = sender.join();
+                    return Err(error);
+                }
+            };
             samples.push(scrape.sample(started.elapsed().as_secs_f64(), previous.as_ref()));
             previous = Some(scrape);
             if finished {
@@ -645,7 +655,7 @@ struct Sent {
 fn send_paced(
     queues: Vec<Receiver<(u64, Vec<u8>)>>,
     target: SocketAddr,
-    stop: &AtomicBool,
+    should_stop: impl Fn() -> bool,
 ) -> Result<Sent, LabError> {
     let socket = UdpSocket::bind("127.0.0.1:0")
         .map_err(|e| LabError::Soak(format!("soak sender socket: {e}")))?;
@@ -664,7 +674,7 @@ fn send_paced(
         last_due_s: 0.0,
     };
     while let Some(std::cmp::Reverse((due_ns, garment, bytes))) = heads.pop() {
-        if stop.load(Ordering::Relaxed) {
+        if should_stop() {
             break;
         }
         let due = start + Duration::from_nanos(due_ns);
