@@ -18,6 +18,11 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
 seconds="${FUZZ_SECONDS:-60}"
+# libFuzzer reads -max_total_time=0 as "no limit": a bounded run needs at least a second.
+if ! [[ "$seconds" =~ ^[0-9]+$ ]] || (( seconds < 1 )); then
+    echo "fuzz.sh: FUZZ_SECONDS=$seconds: expected whole seconds >= 1" >&2
+    exit 1
+fi
 toolchain="${FUZZ_TOOLCHAIN:-nightly}"
 sanitizer="${FUZZ_SANITIZER:-address}"
 # The fuzz build has its own flags and its own target dir, apart from the project's.
