@@ -38,7 +38,7 @@ pub(crate) enum Item {
 /// The longest record (or decompressed chunk) a reader accepts in a file of `file_len`
 /// bytes: 64 times the file, at least 64 MiB, at most 4 GiB. A corrupt length field then
 /// becomes an error instead of a request for gigabytes (found by the `recording_reader` fuzz
-/// target: a 44 kB file asked for 10 GB); mocapd's own chunks are about 1 MiB decompressed.
+/// target: a 29 kB file asked for 10 GB); mocapd's own chunks are about 1 MiB decompressed.
 pub(crate) fn record_length_limit(file_len: u64) -> usize {
     const FLOOR: u64 = 64 << 20;
     const CEILING: u64 = 4 << 30;
