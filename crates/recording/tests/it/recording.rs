@@ -489,13 +489,19 @@ fn a_record_claiming_gigabytes_is_an_error_not_an_allocation() {
 
 #[test]
 fn records_a_reader_does_not_use_are_not_parsed() {
-    // Found by the recording_reader fuzz target: an attachment index in the data section
-    // whose name claims 2.4 GB, which the mcap crate reserves before reading. The scan now
-    // skips records it has no use for, and reads on past it.
+    // Found by the recording_reader fuzz target: after three metadata records, an attachment
+    // index whose name claims 2.4 GB, which the mcap crate reserves before reading it; then
+    // a corrupt record. The scan now skips records it has no use for, reads on past the
+    // attachment index, and stops at the corrupt record (opcode 0x16) with its reason.
     let path = mocap_testdata::workspace_root()
         .join("crates/recording/tests/fixtures/fuzz/attachment_index_4gb_string.mcap");
     let reader = RecordingReader::open(&path).unwrap();
     assert!(!reader.is_indexed());
-    assert!(!reader.topics().is_empty());
-    assert!(reader.messages(None).unwrap().count() > 0);
+    assert_eq!(reader.metadata_records().len(), 3);
+    let reason = &reader.truncation().expect("the scan stops early").reason;
+    assert!(
+        reason.contains("opcode 16") && reason.contains("exceeds limit"),
+        "{reason}"
+    );
+    assert_eq!(reader.messages(None).unwrap().count(), 0);
 }
