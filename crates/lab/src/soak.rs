@@ -612,9 +612,8 @@ fn start_garment(
         let _ = pin_away_from(service_cpu);
         let epoch = spec.epoch_ns;
         let sim = Simulation::new(spec, &skeleton, motion);
-        let mut full = false;
-        let result = sim
-            .map_err(|e| LabError::Soak(format!("soak garment {id}: {e}")))
+        let mut ready = Ready(Some(ready));
+        sim.map_err(|e| LabError::Soak(format!("soak garment {id}: {e}")))
             .map(|sim| {
                 for event in sim {
                     let Event::Datagram(d) = event else { continue };
@@ -622,10 +621,7 @@ fn start_garment(
                     let sent = match queue.try_send(item) {
                         Ok(()) => Ok(()),
                         Err(TrySendError::Full(item)) => {
-                            if !full {
-                                full = true;
-                                ready.fetch_add(1, Ordering::Relaxed);
-                            }
+                            ready.mark();
                             queue.send(item).map_err(|_| ())
                         }
                         Err(TrySendError::Disconnected(_)) => Err(()),
@@ -634,12 +630,26 @@ fn start_garment(
                         break; // the sender stopped
                     }
                 }
-            });
-        if !full {
-            ready.fetch_add(1, Ordering::Relaxed);
-        }
-        result
+            })
     })
+}
+
+/// Counts a simulator as ready once: when its queue first fills, or when it ends however it
+/// ends (a panic included), so the soak's clock never waits on a simulator that is gone.
+struct Ready(Option<Arc<AtomicUsize>>);
+
+impl Ready {
+    fn mark(&mut self) {
+        if let Some(count) = self.0.take() {
+            count.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+impl Drop for Ready {
+    fn drop(&mut self) {
+        self.mark();
+    }
 }
 
 /// What the sender did.
