@@ -123,7 +123,9 @@ fn python_osc_receives_the_trackers_in_vrchats_frame() {
         segments: None,
         emitted_ns: 0,
     };
-    worker.offer(&Arc::new(bare));
+    let mut direct =
+        VrchatSink::new(([127, 0, 0, 1], port).into(), vec![Tracker::Hip], 1.7).unwrap();
+    assert!(direct.bundle(&bare).is_none());
     let stats = worker.stop();
     assert_eq!((stats.dropped, stats.errors), (0, 0));
 
