@@ -71,6 +71,7 @@ mod calibration;
 mod chain;
 mod euler;
 mod forward;
+mod heading;
 mod metrics;
 mod quat;
 mod rooted;
@@ -86,6 +87,7 @@ pub use chain::{
 };
 pub use euler::{euler_error_deg, from_euler_zyx_deg, to_euler_zyx_deg, wrap_deg};
 pub use forward::{SegmentPose, forward_kinematics, place_segments, rest_pose};
+pub use heading::{HeadingReset, HeadingResetError, MAX_HEADING_RESET_TILT_DEG, heading_reset};
 pub use metrics::{ErrorAccumulator, ErrorReport, ErrorSummary, JointErrors, MetricsError};
 pub use quat::{
     QuaternionError, QuaternionMean, UNIT_NORM_TOLERANCE, from_wxyz, geodesic_angle, to_wxyz, wxyz,

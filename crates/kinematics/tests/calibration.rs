@@ -351,3 +351,105 @@ fn calibration_saves_as_json_with_wxyz_quaternions() {
     assert_eq!(settings.pose, CalibrationPose::NPose);
     assert_eq!(settings.max_deviation_deg, 5.0);
 }
+
+/// Joint rotations of the baseline's Eq. 2 from one frame (one IMU per segment).
+fn joints_of(skeleton: &Skeleton, calibration: &Calibration, frame: &[Rotation]) -> Vec<Rotation> {
+    let segments: Vec<Rotation> = frame
+        .iter()
+        .zip(&calibration.q_segment_sensor)
+        .map(|(q, q_segment_sensor)| q * q_segment_sensor.inverse())
+        .collect();
+    let mut joints = vec![Rotation::identity(); skeleton.joint_count()];
+    mocap_kinematics::joint_rotations_from_segments(skeleton, &segments, &mut joints).unwrap();
+    joints
+}
+
+/// A heading reset undoes each IMU's own yaw drift: standing in the N-pose at another
+/// heading, with every sensor's heading drifted on its own, the corrected readings give the
+/// N-pose's joint rotations exactly, and the body heading is the hat's.
+#[test]
+fn heading_reset_removes_each_sensors_yaw_drift() {
+    let skeleton = Skeleton::default_13();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let truth = displacements(&skeleton, &mut rng);
+    let calibration = calibrate(
+        &skeleton,
+        CalibrationSettings::default(),
+        still_t_pose(&skeleton, 30.0, &truth),
+    )
+    .unwrap();
+    let drift_deg: Vec<f64> = (0..skeleton.imu_count())
+        .map(|_| rng.random_range(-40.0..40.0))
+        .collect();
+    let standing = window(
+        &skeleton,
+        CalibrationPose::NPose,
+        75.0,
+        &truth,
+        0.0,
+        1,
+        &mut rng,
+    )
+    .remove(0)
+    .into_iter()
+    .zip(&drift_deg)
+    .map(|(q, &d)| from_euler_zyx_deg([d, 0.0, 0.0]) * q.unwrap())
+    .collect::<Vec<_>>();
+    let n_pose = CalibrationPose::NPose.joint_rotations(&skeleton).unwrap();
+    let worst = |joints: &[Rotation]| {
+        joints
+            .iter()
+            .zip(&n_pose)
+            .map(|(got, want)| got.angle_to(want).to_degrees())
+            .fold(0.0, f64::max)
+    };
+    let drifted = worst(&joints_of(&skeleton, &calibration, &standing));
+    assert!(
+        drifted > 10.0,
+        "the drift should twist the joints: {drifted}°"
+    );
+
+    let frame: Vec<Option<Rotation>> = standing.iter().copied().map(Some).collect();
+    let reset = mocap_kinematics::heading_reset(&skeleton, &calibration, &frame).unwrap();
+    let corrected: Vec<Rotation> = standing
+        .iter()
+        .zip(&reset.q_correction)
+        .map(|(q, c)| c * q)
+        .collect();
+    let after = worst(&joints_of(&skeleton, &calibration, &corrected));
+    assert!(after < 1e-9, "joints after the reset are {after}° off");
+    assert!((reset.heading_rad.to_degrees() - (75.0 + drift_deg[0])).abs() < 1e-9);
+    assert!(
+        reset.q_correction[0].angle() < 1e-12,
+        "the hat keeps its heading"
+    );
+    let updated = reset.apply_to(&calibration);
+    assert_eq!(updated.q_segment_sensor, calibration.q_segment_sensor);
+    assert_eq!(updated.heading_rad, reset.heading_rad);
+}
+
+#[test]
+fn heading_reset_needs_every_imu_upright() {
+    let skeleton = Skeleton::default_13();
+    let truth = skeleton.nominal_displacements();
+    let calibration = calibrate(
+        &skeleton,
+        CalibrationSettings::default(),
+        still_t_pose(&skeleton, 0.0, &truth),
+    )
+    .unwrap();
+    let mut frame = still_t_pose(&skeleton, 0.0, &truth).remove(0);
+    frame[5] = None;
+    let error = mocap_kinematics::heading_reset(&skeleton, &calibration, &frame).unwrap_err();
+    assert!(error.to_string().contains("has no reading"), "{error}");
+
+    // One leg turned upside down (a handstand on one leg is no reset pose).
+    let mut frame = still_t_pose(&skeleton, 0.0, &truth).remove(0);
+    let leg = skeleton
+        .imu_slots()
+        .find(|r| skeleton.segments()[r.segment].name().contains("thigh"))
+        .expect("a thigh");
+    frame[leg.imu] = frame[leg.imu].map(|q| from_euler_zyx_deg([0.0, 0.0, 170.0]) * q);
+    let error = mocap_kinematics::heading_reset(&skeleton, &calibration, &frame).unwrap_err();
+    assert!(error.to_string().contains("tilted 170°"), "{error}");
+}

@@ -57,7 +57,7 @@ pub use frame::{
 };
 pub use hub::{GarmentFactory, Hub, HubCounters};
 pub use output::{JointAngle, JointFrame};
-pub use pipeline::{Counters, FrameOutput, Pipeline, PipelineError};
+pub use pipeline::{Counters, FrameOutput, Pipeline, PipelineError, Request};
 pub use settings::{
     EstimatorRecord, PipelineSettings, PipelineSettingsRecord, SettingsRecordError,
 };

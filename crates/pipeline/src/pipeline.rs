@@ -11,8 +11,9 @@
 
 use std::collections::BTreeMap;
 
-use mocap_kinematics::{Calibration, Skeleton};
+use mocap_kinematics::{Calibration, Skeleton, heading_reset};
 use mocap_protocol::{DecodeError, SlotLimits, decode, decode_unverified};
+use nalgebra::UnitQuaternion;
 use serde::Serialize;
 
 use crate::calibrate::AutoCalibration;
@@ -75,6 +76,10 @@ pub struct Counters {
     pub calibrations: u64,
     /// Still windows rejected because a sensor moved.
     pub calibration_windows_rejected: u64,
+    /// Heading resets done.
+    pub heading_resets: u64,
+    /// Heading resets refused (no calibration yet, an IMU missing, a segment tilted).
+    pub heading_resets_refused: u64,
     /// Per-node datagram stream counters, keyed `garment/node`.
     pub nodes: BTreeMap<String, NodeCounters>,
 }
@@ -97,6 +102,19 @@ pub struct FrameOutput {
     pub new_calibration: Option<Calibration>,
     /// The hub time at which the frame was due, ns.
     pub due_ns: u64,
+}
+
+/// An operator's request to a garment's pipeline. It takes effect at a given frame, and
+/// the live service records that frame with it (`/hub/request`), so a replay applies it at
+/// the same frame and rebuilds every frame after it bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Request {
+    /// Look for a held calibration pose and calibrate afresh (every `R_S^B`).
+    Calibrate,
+    /// Re-align every IMU's heading to the head's in the frame it takes effect
+    /// ([`mocap_kinematics::heading_reset`]); needs a calibration.
+    HeadingReset,
 }
 
 /// A decoded batch waiting in a node's reorder window.
@@ -126,6 +144,11 @@ pub struct Pipeline {
     first_reading_ns: Option<i128>,
     calibration: Option<Calibration>,
     auto: AutoCalibration,
+    /// Requests and the frame each takes effect at (`None`: the first frame built).
+    requests: Vec<(Option<u64>, Request)>,
+    /// Per IMU, the heading reset's correction, applied on the left of its fused orientation.
+    heading_corrections: Vec<UnitQuaternion<f64>>,
+    heading_error: Option<String>,
     estimator: Box<dyn Estimator>,
     counters: Counters,
     released: Vec<Batch>,
@@ -200,6 +223,9 @@ impl Pipeline {
             next_frame: None,
             first_reading_ns: None,
             calibration: None,
+            requests: Vec::new(),
+            heading_corrections: vec![UnitQuaternion::identity(); skeleton.imu_count()],
+            heading_error: None,
             estimator,
             counters,
             released: Vec::new(),
@@ -227,9 +253,23 @@ impl Pipeline {
         (self.auto.searching(), self.auto.last_error())
     }
 
-    /// Look for a new calibration pose from the next frame on.
-    pub fn request_calibration(&mut self) {
-        self.auto.request();
+    /// Why the last heading reset was refused, if it was.
+    pub fn heading_reset_error(&self) -> Option<&str> {
+        self.heading_error.as_deref()
+    }
+
+    /// Make `request` take effect at the next frame built; returns that frame (`None` when
+    /// no frame has been scheduled yet: then at the first one), which a recording keeps.
+    pub fn request(&mut self, request: Request) -> Option<u64> {
+        let at = self.next_frame;
+        self.schedule(at, request);
+        at
+    }
+
+    /// Make `request` take effect at frame `at` (`None`: the first frame), or at the next
+    /// frame built if that one is already past — as a replay applies a recorded request.
+    pub fn schedule(&mut self, at: Option<u64>, request: Request) {
+        self.requests.push((at, request));
     }
 
     /// The estimator's name.
@@ -382,31 +422,101 @@ impl Pipeline {
             .insert(format!("{}/{}", key.0, key.1), node.reorder.counters());
     }
 
+    /// Carry out the requests due at `frame`, in the order made; returns the calibration a
+    /// heading reset changed.
+    fn take_requests(
+        &mut self,
+        frame: u64,
+        sensors: &mut [Option<SensorSnapshot>],
+    ) -> Option<Calibration> {
+        let mut changed = None;
+        let mut index = 0;
+        while index < self.requests.len() {
+            let (at, request) = self.requests[index];
+            if at.is_some_and(|at| at > frame) {
+                index += 1;
+                continue;
+            }
+            self.requests.remove(index);
+            match request {
+                Request::Calibrate => self.auto.request(),
+                Request::HeadingReset => match self.heading_reset(sensors) {
+                    Ok(calibration) => {
+                        self.counters.heading_resets += 1;
+                        self.heading_error = None;
+                        self.calibration = Some(calibration.clone());
+                        self.estimator.reset();
+                        changed = Some(calibration);
+                    }
+                    Err(error) => {
+                        self.counters.heading_resets_refused += 1;
+                        self.heading_error = Some(error);
+                    }
+                },
+            }
+        }
+        changed
+    }
+
+    /// Align every IMU's heading to the head's from this frame on; this frame's readings
+    /// are corrected too.
+    fn heading_reset(
+        &mut self,
+        sensors: &mut [Option<SensorSnapshot>],
+    ) -> Result<Calibration, String> {
+        let calibration = self
+            .calibration
+            .as_ref()
+            .ok_or("no calibration yet: a heading reset keeps the calibration's sensor mounts, so calibrate in a held pose first")?;
+        let readings: Vec<_> = sensors
+            .iter()
+            .map(|s| s.map(|s| s.q_earth_sensor))
+            .collect();
+        let reset =
+            heading_reset(&self.skeleton, calibration, &readings).map_err(|e| e.to_string())?;
+        for ((sensor, total), correction) in sensors
+            .iter_mut()
+            .zip(&mut self.heading_corrections)
+            .zip(&reset.q_correction)
+        {
+            *total = correction * *total;
+            if let Some(sensor) = sensor {
+                sensor.q_earth_sensor = correction * sensor.q_earth_sensor;
+            }
+        }
+        Ok(reset.apply_to(calibration))
+    }
+
     fn build_frame(&mut self, frame: u64, due_ns: u64) -> FrameOutput {
         let t = i128::from(frame_time_ns(frame));
         let timeout = (self.settings.sensor_timeout_ms * 1e6) as i128;
         let hold = (self.settings.hold_ms * 1e6) as i128;
-        let sensors: Vec<Option<SensorSnapshot>> = self
+        let mut sensors: Vec<Option<SensorSnapshot>> = self
             .sensors
             .iter()
-            .map(|track| match track.last_time_ns() {
-                Some(last) if t - last <= timeout => track.at(t, hold),
+            .zip(&self.heading_corrections)
+            .map(|(track, correction)| match track.last_time_ns() {
+                Some(last) if t - last <= timeout => track.at(t, hold).map(|mut s| {
+                    s.q_earth_sensor = correction * s.q_earth_sensor;
+                    s
+                }),
                 _ => None,
             })
             .collect();
+        let mut new_calibration = self.take_requests(frame, &mut sensors);
         for (missing, s) in self.counters.missing_frames.iter_mut().zip(&sensors) {
             *missing += u64::from(s.is_none());
         }
         let since_start = self
             .first_reading_ns
             .map_or(0.0, |first| (t - first) as f64 * 1e-9);
-        let new_calibration = self.auto.offer(&self.skeleton, &sensors, since_start);
-        self.counters.calibration_windows_rejected = self.auto.rejected_windows();
-        if let Some(calibration) = &new_calibration {
+        if let Some(calibration) = self.auto.offer(&self.skeleton, &sensors, since_start) {
             self.calibration = Some(calibration.clone());
             self.counters.calibrations += 1;
             self.estimator.reset();
+            new_calibration = Some(calibration);
         }
+        self.counters.calibration_windows_rejected = self.auto.rejected_windows();
         let joints = match &self.calibration {
             Some(calibration) => {
                 let input = EstimatorInput {

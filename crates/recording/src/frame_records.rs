@@ -72,8 +72,9 @@ pub fn frame_records(
 }
 
 /// The estimated skeleton: the head's orientation from its sensor and calibration, the
-/// rest from the estimated joint rotations; `None` when the head or any joint is missing.
-fn estimated_pose(
+/// rest from the estimated joint rotations, the root drawn at a fixed height; `None` when
+/// the head or any joint is missing. What `/tf` records and the outputs draw.
+pub fn estimated_pose(
     frame: &FrameOutput,
     skeleton: &Skeleton,
     calibration: &Calibration,

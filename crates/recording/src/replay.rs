@@ -15,8 +15,9 @@ use std::path::{Path, PathBuf};
 use mocap_kinematics::Skeleton;
 use mocap_pipeline::{
     Baseline, Counters, Estimator, EstimatorRecord, FrameOutput, Hub, Pipeline, PipelineSettings,
-    PipelineSettingsRecord,
+    PipelineSettingsRecord, Request,
 };
+use serde::{Deserialize, Serialize};
 
 use crate::frame_records::frame_records;
 use crate::{
@@ -44,6 +45,27 @@ pub enum ReplayError {
     /// The pipeline could not be built.
     #[error(transparent)]
     Pipeline(#[from] mocap_pipeline::PipelineError),
+}
+
+/// A `/hub/request` message: an operator's request to one garment's pipeline and the frame
+/// it took effect at (`mocapd.HubRequest`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HubRequestRecord {
+    /// The garment.
+    pub garment: u16,
+    /// What was asked.
+    pub request: Request,
+    /// The frame it took effect at (`None`: the garment's first frame).
+    pub frame: Option<u64>,
+}
+
+impl HubRequestRecord {
+    /// The record to log at hub time `log_time_ns`.
+    pub fn to_record(&self, log_time_ns: u64) -> Record {
+        let data = serde_json::to_vec(self).expect("serialisable");
+        Record::new(&topic::HUB_REQUEST, log_time_ns, data)
+    }
 }
 
 /// What a replay did.
@@ -136,6 +158,7 @@ impl ReplayInput {
             Box::new(Baseline::new(self.skeleton.clone())),
         )?;
         let (settings, skeleton) = (self.settings.clone(), self.skeleton.clone());
+        let requests = self.requests()?;
         let mut hub = Hub::new(move |garment_id: u16| {
             if settings.garment_id.is_some_and(|only| only != garment_id) {
                 return None;
@@ -144,7 +167,12 @@ impl ReplayInput {
                 garment_id: Some(garment_id),
                 ..settings.clone()
             };
-            Pipeline::new(settings, skeleton.clone(), estimator()).ok()
+            let mut pipeline = Pipeline::new(settings, skeleton.clone(), estimator()).ok()?;
+            // Each request takes effect at the frame it did live, wherever the replay is then.
+            for request in requests.iter().filter(|r| r.garment == garment_id) {
+                pipeline.schedule(request.frame, request.request);
+            }
+            Some(pipeline)
         });
         let end_of_recorded_frames = self.recorded_frames_end()?;
         let mut out = Vec::new();
@@ -187,6 +215,24 @@ impl ReplayInput {
             output: None,
             truncated: self.reader.truncation().map(|t| t.reason.clone()),
         })
+    }
+
+    /// The operator's requests the recording holds, in the order made.
+    pub fn requests(&self) -> Result<Vec<HubRequestRecord>, ReplayError> {
+        let mut requests = Vec::new();
+        if self.reader.message_count(topic::HUB_REQUEST.name) == 0 {
+            return Ok(requests);
+        }
+        for message in self.reader.messages(Some(&[topic::HUB_REQUEST.name]))? {
+            let message = message?;
+            let request =
+                serde_json::from_slice(&message.data).map_err(|e| ReplayError::Metadata {
+                    path: self.reader.path().to_path_buf(),
+                    message: format!("a {} message: {e}", topic::HUB_REQUEST.name),
+                })?;
+            requests.push(request);
+        }
+        Ok(requests)
     }
 
     /// Due time of the last frame the recording holds, if it holds any: the later of a

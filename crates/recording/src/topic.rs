@@ -128,9 +128,22 @@ pub const TRUTH_SENSORS: Topic = Topic {
     description: "simulator ground truth: per-IMU displacement, orientation, position, IR gap",
 };
 
+/// `/hub/request`: an operator's request (`POST /calibrate`) with the frame it took effect
+/// at; a replay applies each at its frame. Log time = when the hub took it.
+pub const HUB_REQUEST: Topic = Topic {
+    name: "/hub/request",
+    message_encoding: "json",
+    schema: json_schema(
+        "mocapd.HubRequest",
+        include_str!("schemas/mocapd.HubRequest.json"),
+    ),
+    description: "operator requests (calibrate, heading reset) and the frame each took effect at",
+};
+
 /// Every standard topic.
-pub const ALL_TOPICS: [Topic; 8] = [
+pub const ALL_TOPICS: [Topic; 9] = [
     GARMENT_DATAGRAM,
+    HUB_REQUEST,
     FUSION_ORIENTATION,
     POSE_JOINTS,
     TF,

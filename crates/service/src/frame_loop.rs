@@ -21,14 +21,16 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::Receiver;
 use mocap_kinematics::Calibration;
-use mocap_pipeline::{Counters, FrameOutput, Hub, JointFrame, frame_time_ns};
+use mocap_pipeline::{Counters, FrameOutput, Hub, JointFrame, Request, frame_time_ns};
 use mocap_protocol::{ReceiveError, SlotLimits, Verifier};
 use mocap_recording::Record;
+use mocap_recording::frame_records::estimated_pose;
+use mocap_recording::replay::HubRequestRecord;
 use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
 use crate::garments::Roster;
-use crate::http::Command;
+use crate::http::{CalibrationMode, Command};
 use crate::hubclock::HubClock;
 use crate::ingest::{Datagram, IngestCounters};
 use crate::metrics::{IntakeCounters, Metrics};
@@ -271,11 +273,14 @@ impl Running {
             .recorder
             .frame(garment, &frame, &skeleton, calibration.as_deref());
         if !parts.outputs.is_empty() {
+            let segments = calibration
+                .as_deref()
+                .and_then(|c| estimated_pose(&frame, &skeleton, c));
             let output = Arc::new(OutputFrame {
                 joints: frame.joints.clone(),
                 skeleton,
                 calibration,
-                segments: None,
+                segments,
                 emitted_ns: now_ns,
             });
             for worker in &parts.outputs {
@@ -372,39 +377,91 @@ impl Running {
             .diagnostics(now_ns, &counters, &intake, &self.latency);
     }
 
+    /// `POST /calibrate`: make the request of `mode` to one garment or to every garment,
+    /// and record it with the frame it takes effect at.
+    fn calibrate(
+        &mut self,
+        garment: Option<u16>,
+        mode: CalibrationMode,
+    ) -> (axum::http::StatusCode, Value) {
+        use axum::http::StatusCode;
+        let ids: Vec<u16> = match garment {
+            Some(id) if self.parts.hub.garment(id).is_some() => vec![id],
+            Some(id) => {
+                return (
+                    StatusCode::NOT_FOUND,
+                    json!({ "error": format!("garment {id} has not been heard") }),
+                );
+            }
+            None => self.parts.hub.garments().map(|(id, _)| id).collect(),
+        };
+        let request = match mode {
+            CalibrationMode::Pose => Request::Calibrate,
+            CalibrationMode::Heading => Request::HeadingReset,
+        };
+        // A heading reset keeps the mounts of a calibration, so it needs one.
+        let (ready, uncalibrated): (Vec<u16>, Vec<u16>) = ids.into_iter().partition(|id| {
+            request == Request::Calibrate
+                || self
+                    .parts
+                    .hub
+                    .garment(*id)
+                    .is_some_and(|p| p.calibration().is_some())
+        });
+        if ready.is_empty() && !uncalibrated.is_empty() {
+            return (
+                StatusCode::CONFLICT,
+                json!({
+                    "error": "a heading reset needs a calibration first (POST /calibrate in a held pose)",
+                    "uncalibrated": uncalibrated,
+                }),
+            );
+        }
+        let now_ns = self.parts.clock.now_ns();
+        let mut frames = serde_json::Map::new();
+        for id in &ready {
+            let pipeline = self
+                .parts
+                .hub
+                .garment_mut(*id)
+                .expect("listed from the hub");
+            let frame = pipeline.request(request);
+            frames.insert(id.to_string(), json!(frame));
+            let record = HubRequestRecord {
+                garment: *id,
+                request,
+                frame,
+            };
+            self.parts.recorder.extra(record.to_record(now_ns));
+        }
+        tracing::info!(garments = ?ready, ?request, "calibration requested");
+        let what = match mode {
+            CalibrationMode::Pose => "searching for a held pose",
+            CalibrationMode::Heading => {
+                "aligning every IMU's heading to the head's at the next frame"
+            }
+        };
+        (
+            StatusCode::ACCEPTED,
+            json!({
+                "calibration": what,
+                "mode": mode,
+                "garments": ready,
+                "frames": frames,
+                "uncalibrated": uncalibrated,
+            }),
+        )
+    }
+
     fn command(&mut self, command: Command) {
         use axum::http::StatusCode;
         match command {
-            Command::Calibrate { garment, reply } => {
-                let hub = &mut self.parts.hub;
-                let answer = match garment {
-                    Some(id) => match hub.garment_mut(id) {
-                        Some(pipeline) => {
-                            pipeline.request_calibration();
-                            tracing::info!(garment = id, "calibration requested");
-                            (
-                                StatusCode::ACCEPTED,
-                                json!({ "calibration": "searching for a held pose", "garments": [id] }),
-                            )
-                        }
-                        None => (
-                            StatusCode::NOT_FOUND,
-                            json!({ "error": format!("garment {id} has not been heard") }),
-                        ),
-                    },
-                    None => {
-                        let mut ids = Vec::new();
-                        for (id, pipeline) in hub.garments_mut() {
-                            pipeline.request_calibration();
-                            ids.push(id);
-                        }
-                        tracing::info!(garments = ?ids, "calibration requested");
-                        (
-                            StatusCode::ACCEPTED,
-                            json!({ "calibration": "searching for a held pose", "garments": ids }),
-                        )
-                    }
-                };
+            Command::Calibrate {
+                garment,
+                mode,
+                reply,
+            } => {
+                let answer = self.calibrate(garment, mode);
                 let _ = reply.send(answer);
             }
             Command::StartRecording { name, reply } => {

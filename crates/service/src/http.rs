@@ -1,7 +1,8 @@
 //! The control and status API (axum, loopback by default): `GET /health`, `GET /metrics`
 //! (Prometheus / OpenMetrics text), `GET /status` (JSON: what the service waits for, every
 //! datagram counted, the recording, each garment's state), `POST /calibrate` (optional
-//! body `{"garment": 3}`; default every garment), `POST /recording/start` (optional body
+//! body `{"garment": 3, "mode": "heading"}`; default every garment, `"mode": "pose"`: a
+//! held calibration pose; `"heading"`: a heading reset), `POST /recording/start` (optional body
 //! `{"name": "session-1.mcap"}`: a file name in the recordings folder, never a path),
 //! `POST /recording/stop`.
 //!
@@ -34,10 +35,12 @@ pub type Reply = oneshot::Sender<(StatusCode, Value)>;
 /// A request from the API to the frame loop.
 #[derive(Debug)]
 pub enum Command {
-    /// Look for a new calibration pose: of one garment, or of every garment.
+    /// Calibrate one garment, or every garment: in a held pose, or the heading only.
     Calibrate {
         /// The garment, or all.
         garment: Option<u16>,
+        /// Which calibration.
+        mode: CalibrationMode,
         /// The outcome.
         reply: Reply,
     },
@@ -54,6 +57,17 @@ pub enum Command {
         /// The outcome.
         reply: Reply,
     },
+}
+
+/// What `POST /calibrate` does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CalibrationMode {
+    /// Look for a held calibration pose and derive every sensor's mount afresh (default).
+    Pose,
+    /// Re-align every IMU's heading to the head's now, keeping the mounts (the wearer stands
+    /// upright facing forward; no T-pose).
+    Heading,
 }
 
 /// What the handlers share with the frame loop.
@@ -215,9 +229,18 @@ async fn calibrate(State(state): State<ApiState>, headers: HeaderMap, body: Byte
     if let Err(refused) = authorize(&state, &headers) {
         return refused;
     }
-    let object = match object_body(&body, &["garment"]) {
+    let object = match object_body(&body, &["garment", "mode"]) {
         Ok(object) => object,
         Err(message) => return bad_request(message),
+    };
+    let mode = match object.get("mode").map(|m| m.as_str()) {
+        None | Some(Some("pose")) => CalibrationMode::Pose,
+        Some(Some("heading")) => CalibrationMode::Heading,
+        Some(_) => {
+            return bad_request(
+                "`mode` must be \"pose\" (a held calibration pose, the default) or \"heading\" (a heading reset)",
+            );
+        }
     };
     let garment = match object.get("garment") {
         None => None,
@@ -226,7 +249,12 @@ async fn calibrate(State(state): State<ApiState>, headers: HeaderMap, body: Byte
             None => return bad_request("`garment` must be a garment id, 0 to 65535"),
         },
     };
-    ask(&state, |reply| Command::Calibrate { garment, reply }).await
+    ask(&state, |reply| Command::Calibrate {
+        garment,
+        mode,
+        reply,
+    })
+    .await
 }
 
 async fn start_recording(

@@ -96,6 +96,8 @@ struct GarmentFamilies {
     frames: Family<GarmentLabel, Counter>,
     frames_uncalibrated: Family<GarmentLabel, Counter>,
     calibrations: Family<GarmentLabel, Counter>,
+    heading_resets: Family<GarmentLabel, Counter>,
+    heading_resets_refused: Family<GarmentLabel, Counter>,
     calibrated: Family<GarmentLabel, Gauge>,
 }
 
@@ -222,7 +224,7 @@ impl Metrics {
             m.refused.clone(),
         );
         let g = &m.garment;
-        let per_garment: [(&str, &str, &Family<GarmentLabel, Counter>); 10] = [
+        let per_garment: [(&str, &str, &Family<GarmentLabel, Counter>); 12] = [
             (
                 "garment_datagrams",
                 "Datagrams admitted to the garment's pipeline",
@@ -261,6 +263,12 @@ impl Metrics {
                 &g.frames_uncalibrated,
             ),
             ("calibrations", "Calibrations completed", &g.calibrations),
+            ("heading_resets", "Heading resets done", &g.heading_resets),
+            (
+                "heading_resets_refused",
+                "Heading resets refused (no calibration, an IMU missing, a segment tilted)",
+                &g.heading_resets_refused,
+            ),
         ];
         for (name, help, family) in per_garment {
             registry.register(name, help, family.clone());
@@ -352,6 +360,8 @@ impl Metrics {
             &g.frames,
             &g.frames_uncalibrated,
             &g.calibrations,
+            &g.heading_resets,
+            &g.heading_resets_refused,
         ] {
             let _ = family.get_or_create(&label);
         }
@@ -425,6 +435,8 @@ impl Metrics {
             (&g.frames, c.frames),
             (&g.frames_uncalibrated, c.frames_uncalibrated),
             (&g.calibrations, c.calibrations),
+            (&g.heading_resets, c.heading_resets),
+            (&g.heading_resets_refused, c.heading_resets_refused),
         ] {
             set_total(&family.get_or_create(&label), total);
         }

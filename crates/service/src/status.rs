@@ -188,6 +188,7 @@ fn garment_document(
             "searching": searching,
             "last_rejection": last_error,
             "heading_deg": pipeline.calibration().map(|c| c.heading_rad.to_degrees()),
+            "heading_reset_refused": pipeline.heading_reset_error(),
         },
         "counters": pipeline.counters(),
         "sensors": sensors,

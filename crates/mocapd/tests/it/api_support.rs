@@ -156,3 +156,22 @@ pub fn authenticate(bytes: &[u8], key: &Authenticator) -> Vec<u8> {
     let samples: Vec<_> = view.samples().collect();
     encode_authenticated_to_vec(view.header(), &samples, key).expect("a batch that fits")
 }
+
+/// A baseline service on `config` (default_13 skeleton), started: it, its garment socket
+/// and its API address.
+pub fn start_baseline(config: Config) -> (crate::service_support::Running, SocketAddr, SocketAddr) {
+    let skeleton = Skeleton::default_13();
+    let service = mocap_service::Service::bind(
+        config,
+        skeleton.clone(),
+        mocap_service::LoadedEstimator::baseline(&skeleton),
+    )
+    .unwrap();
+    let target = service.garment_socket().local_addr;
+    let http = service.http_addr().unwrap();
+    (
+        crate::service_support::Running::start(service),
+        target,
+        http,
+    )
+}

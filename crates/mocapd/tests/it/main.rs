@@ -19,6 +19,7 @@ mod service_api;
 mod service_auth;
 mod service_disk_full;
 mod service_garments;
+mod service_heading;
 mod service_intake;
 mod service_kill;
 #[path = "../../../lab/tests/it/service_support.rs"]

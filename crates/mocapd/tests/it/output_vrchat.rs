@@ -200,3 +200,46 @@ fn python_osc_receives_the_trackers_in_vrchats_frame() {
     println!("VRChat via python-osc: {frames} bundles, largest rotation error {largest_deg:.2e}°");
     assert!(largest_deg < 0.01, "{largest_deg}°");
 }
+
+/// The live service sends the trackers once calibrated: a simulated garment streamed into
+/// `Service` with `[output.vrchat]` set gives one OSC bundle per calibrated frame (the frame
+/// loop estimates the skeleton for the outputs; without it nothing would be sent).
+#[test]
+fn the_live_service_sends_a_bundle_per_calibrated_frame() {
+    use crate::api_support::{loopback_config, pace, start_baseline, temp_dir, trial};
+    let _real_time = crate::api_support::real_time();
+    let vrchat = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    vrchat
+        .set_read_timeout(Some(std::time::Duration::from_millis(1500)))
+        .unwrap();
+    let dir = temp_dir("vrchat-live");
+    let mut config = loopback_config(&dir);
+    config.output.vrchat.target = Some(vrchat.local_addr().unwrap());
+    let (running, target, _) = start_baseline(config);
+    let stream = std::thread::spawn(move || pace(trial(1, 5, 2.5), target, |b| vec![b]));
+    let mut bundles = 0;
+    let mut buf = [0u8; 4096];
+    // Until the stream has ended and nothing came for the read timeout.
+    loop {
+        match vrchat.recv(&mut buf) {
+            Ok(n) => {
+                assert!(buf[..n].starts_with(b"#bundle\0"), "an OSC bundle");
+                bundles += 1;
+            }
+            Err(_) if stream.is_finished() => break,
+            Err(_) => {}
+        }
+    }
+    stream.join().unwrap();
+    let summary = running.stop();
+    let counters = &summary.garments[&1];
+    let calibrated = counters.frames - counters.frames_uncalibrated;
+    assert!(calibrated > 50, "{counters:?}");
+    // About 2.8 s of the trial is calibrated (the rest of the calibrated frames come after
+    // the stream, without sensors, so without a skeleton to send).
+    assert!(
+        bundles > 70 && bundles as u64 <= calibrated,
+        "{bundles} bundles for {calibrated} calibrated frames"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -5,15 +5,14 @@
 //! counted by reason; none of them is recorded, so the recording replays to the live
 //! frames byte for byte.
 
+use crate::api_support::start_baseline;
 use crate::api_support::{authenticate, get, loopback_config, metric, pace, temp_dir, trial};
-use crate::service_support::Running;
 
-use mocap_kinematics::Skeleton;
 use mocap_pipeline::Baseline;
 use mocap_protocol::Authenticator;
 use mocap_recording::replay::{ReplayInput, replay_to_file};
 use mocap_recording::{RecordingReader, topic};
-use mocap_service::{GarmentConfig, LoadedEstimator, Secret, Service};
+use mocap_service::{GarmentConfig, Secret};
 
 const KEY: &str = "8e1f0c3b5a7d9e2f4c6b8a0d1e3f5a7c9b2d4e6f8a1c3e5b7d9f0a2c4e6b8d0f";
 
@@ -38,16 +37,7 @@ fn a_keyed_garment_is_admitted_only_with_valid_tags_and_new_sequence_numbers() {
         key_hex: Some(Secret::new(KEY)),
         skeleton: None,
     }];
-    let skeleton = Skeleton::default_13();
-    let service = Service::bind(
-        config,
-        skeleton.clone(),
-        LoadedEstimator::baseline(&skeleton),
-    )
-    .unwrap();
-    let target = service.garment_socket().local_addr;
-    let http = service.http_addr().unwrap();
-    let running = Running::start(service);
+    let (running, target, http) = start_baseline(config);
 
     let key = Authenticator::from_hex(KEY).unwrap();
     let forger = Authenticator::new(&[0x5a; 32]).unwrap();

@@ -4,9 +4,9 @@
 //! garments' frames exactly as they would have been without it — the recording, replayed
 //! with that garment's datagrams left out, rebuilds them byte for byte.
 
+use crate::api_support::start_baseline;
 use crate::api_support::{get, loopback_config, metric, pace, temp_dir, trial};
 use crate::recording_support::{check_mcap, python};
-use crate::service_support::Running;
 
 use std::collections::BTreeMap;
 
@@ -15,7 +15,7 @@ use mocap_pipeline::{Baseline, Hub, JointFrame, Pipeline, PipelineSettings};
 use mocap_protocol::{BatchHeader, Sample, Slot, SlotLimits, decode_unverified, encode_to_vec};
 use mocap_recording::replay::ReplayInput;
 use mocap_recording::{RecordingReader, topic};
-use mocap_service::{GarmentConfig, LoadedEstimator, Service};
+use mocap_service::GarmentConfig;
 
 const NOISY: u16 = 3;
 
@@ -74,16 +74,7 @@ fn four_garments_stream_at_once_and_one_garments_junk_touches_no_other() {
             skeleton: None,
         })
         .collect();
-    let skeleton = Skeleton::default_13();
-    let service = Service::bind(
-        config,
-        skeleton.clone(),
-        LoadedEstimator::baseline(&skeleton),
-    )
-    .unwrap();
-    let target = service.garment_socket().local_addr;
-    let http = service.http_addr().unwrap();
-    let running = Running::start(service);
+    let (running, target, http) = start_baseline(config);
 
     let status = get(http, "/status").json();
     assert_eq!(status["state"], "no datagram yet", "{status}");

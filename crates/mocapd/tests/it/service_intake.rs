@@ -3,16 +3,14 @@
 //! reason counted exactly as an independent decode of the same bytes says, and `/status`
 //! says what the service waits for.
 
+use crate::api_support::start_baseline;
 use crate::api_support::{get, loopback_config, metric, temp_dir};
-use crate::service_support::Running;
 
 use std::collections::BTreeMap;
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
-use mocap_kinematics::Skeleton;
 use mocap_protocol::{SlotLimits, decode_unverified};
-use mocap_service::{LoadedEstimator, Service};
 
 /// xorshift64*: reproducible bytes without a dependency.
 struct Noise(u64);
@@ -52,16 +50,7 @@ fn datagrams(count: usize) -> Vec<Vec<u8>> {
 fn two_thousand_random_datagrams_are_in_the_metrics_at_once() {
     let _real_time = crate::api_support::real_time();
     let dir = temp_dir("intake");
-    let skeleton = Skeleton::default_13();
-    let service = Service::bind(
-        loopback_config(&dir),
-        skeleton.clone(),
-        LoadedEstimator::baseline(&skeleton),
-    )
-    .unwrap();
-    let target = service.garment_socket().local_addr;
-    let http = service.http_addr().unwrap();
-    let running = Running::start(service);
+    let (running, target, http) = start_baseline(loopback_config(&dir));
     std::thread::sleep(Duration::from_millis(150));
     let status = get(http, "/status").json();
     assert_eq!(status["state"], "no datagram yet", "{status}");

@@ -9,8 +9,8 @@
 
 use std::collections::BTreeMap;
 
-use mocap_pipeline::Baseline;
-use mocap_recording::replay::{ReplayInput, replay_to_file};
+use crate::recording_support::replay_with_baseline;
+use mocap_recording::replay::ReplayInput;
 use sha2::{Digest, Sha256};
 
 #[test]
@@ -66,21 +66,6 @@ fn recorded_pose_joints(path: &std::path::Path) -> Vec<Vec<u8>> {
         .expect("readable")
         .map(|m| m.expect("readable").data)
         .collect()
-}
-
-/// Replays `input` with the baseline; its `/pose/joints`.
-fn replay_with_baseline(input: &ReplayInput) -> Vec<Vec<u8>> {
-    let skeleton = input.skeleton.clone();
-    let mut frames = Vec::new();
-    replay_to_file(
-        input,
-        move || Box::new(Baseline::new(skeleton.clone())),
-        None,
-        false,
-        |frame| frames.push(frame.joints.to_json().into_bytes()),
-    )
-    .expect("the recording replays");
-    frames
 }
 
 /// Replays `path` with the settings it records (its estimator is the baseline); its

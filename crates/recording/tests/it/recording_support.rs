@@ -74,3 +74,18 @@ pub fn payload_digest<'a>(payloads: impl IntoIterator<Item = &'a [u8]>) -> Strin
         .map(|b| format!("{b:02x}"))
         .collect()
 }
+
+/// Replays `input` with the baseline; its `/pose/joints`.
+pub fn replay_with_baseline(input: &mocap_recording::replay::ReplayInput) -> Vec<Vec<u8>> {
+    let skeleton = input.skeleton.clone();
+    let mut frames = Vec::new();
+    mocap_recording::replay::replay_to_file(
+        input,
+        move || Box::new(mocap_pipeline::Baseline::new(skeleton.clone())),
+        None,
+        false,
+        |frame| frames.push(frame.joints.to_json().into_bytes()),
+    )
+    .expect("the recording replays");
+    frames
+}
