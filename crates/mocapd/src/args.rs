@@ -92,6 +92,10 @@ pub struct RunArgs {
     /// 127.0.0.1:9000); which trackers and the wearer's height: [output.vrchat].
     #[arg(long, value_name = "HOST:PORT")]
     pub vrchat: Option<SocketAddr>,
+    /// Serve the live topics to the Foxglove app on this address (e.g. 127.0.0.1:8765;
+    /// open ws://ADDR there).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub foxglove: Option<SocketAddr>,
     /// Do not write joint angles to stdout.
     #[arg(long)]
     pub quiet: bool,
@@ -146,6 +150,9 @@ impl RunArgs {
         }
         if let Some(vrchat) = self.vrchat {
             config.output.vrchat.target = Some(vrchat);
+        }
+        if let Some(foxglove) = self.foxglove {
+            config.output.foxglove.listen = Some(foxglove);
         }
         if self.quiet {
             config.output.stdout = false;
@@ -252,6 +259,9 @@ pub struct DemoArgs {
     /// Drive VRChat's full-body IK with OSC trackers at this address.
     #[arg(long, value_name = "HOST:PORT")]
     pub vrchat: Option<SocketAddr>,
+    /// Serve the live topics to the Foxglove app on this address (e.g. 127.0.0.1:8765).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub foxglove: Option<SocketAddr>,
     /// The estimator.
     #[command(flatten)]
     pub estimator: EstimatorArgs,

@@ -121,6 +121,9 @@ pub fn demo(args: &crate::args::DemoArgs) -> anyhow::Result<()> {
     if let Some(vrchat) = args.vrchat {
         config.output.vrchat.target = Some(vrchat);
     }
+    if let Some(foxglove) = args.foxglove {
+        config.output.foxglove.listen = Some(foxglove);
+    }
     config.validate()?;
     let skeleton = config.load_skeleton()?;
     let estimator = mocap_service::models::configured_estimator(&config, &skeleton)?;
@@ -140,6 +143,11 @@ pub fn demo(args: &crate::args::DemoArgs) -> anyhow::Result<()> {
         args.subject,
         args.seconds + 3.0
     );
+    if let Some(addr) = config.output.foxglove.listen {
+        println!(
+            "Foxglove live: in the Foxglove app, Open connection → Foxglove WebSocket → ws://{addr}"
+        );
+    }
     let summary = runtime()?.block_on(mocap_lab::demo::run(config, estimator, options))?;
     println!("\n{}", render_accuracy(&summary.accuracy));
     println!(

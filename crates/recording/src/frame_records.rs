@@ -63,17 +63,24 @@ pub fn frame_records(
         ),
     ];
     if let Some(poses) = calibration.and_then(|c| estimated_pose(frame, skeleton, c)) {
-        let q: Vec<UnitQuaternion<f64>> = poses.iter().map(|p| p.q_earth_segment).collect();
-        let origins: Vec<Point3<f64>> = poses.iter().map(|p| p.origin).collect();
-        let tf = FrameTransforms::skeleton(time_ns, "world", "estimate", skeleton, &q, &origins);
-        records.push(stamp(&topic::TF, tf.to_json()));
+        records.push(stamp(&topic::TF, tf_message(time_ns, skeleton, &poses)));
     }
     records
 }
 
+/// The `/tf` message of an estimated skeleton (`poses` in segment order, from
+/// [`estimated_pose`]): its segments as frames `estimate/<segment>` under `world`. The live
+/// Foxglove output sends these same bytes.
+pub fn tf_message(time_ns: u64, skeleton: &Skeleton, poses: &[SegmentPose]) -> Vec<u8> {
+    let q: Vec<UnitQuaternion<f64>> = poses.iter().map(|p| p.q_earth_segment).collect();
+    let origins: Vec<Point3<f64>> = poses.iter().map(|p| p.origin).collect();
+    FrameTransforms::skeleton(time_ns, "world", "estimate", skeleton, &q, &origins).to_json()
+}
+
 /// The estimated skeleton: the head's orientation from its sensor and calibration, the
-/// rest from the estimated joint rotations; `None` when the head or any joint is missing.
-fn estimated_pose(
+/// rest from the estimated joint rotations, the root drawn 1.45 m above the ground; `None`
+/// when the head or any joint is missing.
+pub fn estimated_pose(
     frame: &FrameOutput,
     skeleton: &Skeleton,
     calibration: &Calibration,

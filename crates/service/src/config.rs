@@ -335,6 +335,8 @@ pub struct OutputConfig {
     pub vmc: Option<SocketAddr>,
     /// Drive VRChat's full-body IK with OSC trackers (docs/output.md, "VRChat").
     pub vrchat: VrchatConfig,
+    /// Serve the live topics to the Foxglove app (docs/output.md, "Foxglove live").
+    pub foxglove: FoxgloveConfig,
 }
 
 impl Default for OutputConfig {
@@ -345,8 +347,20 @@ impl Default for OutputConfig {
             udp_targets: Vec::new(),
             vmc: None,
             vrchat: VrchatConfig::default(),
+            foxglove: FoxgloveConfig::default(),
         }
     }
+}
+
+/// `[output.foxglove]`: a Foxglove WebSocket server with the recording's topics, live.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FoxgloveConfig {
+    /// Address the server listens on (e.g. 127.0.0.1:8765, Foxglove's usual port); none:
+    /// off. It only publishes (no client may publish, call services or set parameters), but
+    /// what it shows is the wearer's movement: keep it on loopback unless the network is
+    /// trusted.
+    pub listen: Option<SocketAddr>,
 }
 
 /// `[output.vrchat]`: VRChat OSC trackers.

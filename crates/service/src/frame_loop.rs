@@ -24,6 +24,7 @@ use mocap_kinematics::Calibration;
 use mocap_pipeline::{Counters, FrameOutput, Hub, JointFrame, frame_time_ns};
 use mocap_protocol::{ReceiveError, SlotLimits, Verifier};
 use mocap_recording::Record;
+use mocap_recording::frame_records::estimated_pose;
 use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
@@ -32,16 +33,16 @@ use crate::http::Command;
 use crate::hubclock::HubClock;
 use crate::ingest::{Datagram, IngestCounters};
 use crate::metrics::{IntakeCounters, Metrics};
-use crate::recorder::{Recorder, StartError};
+use crate::recorder::{Recorder, StartError, diagnostics_message};
 use crate::recordings;
 use crate::service::{LatencyStats, RunSummary, ServiceError};
-use crate::sink::{OutputFrame, OutputWorker, SinkStats};
+use crate::sink::{DiagnosticsMessage, OutputFrame, OutputWorker, SinkStats};
 use crate::status::{self, StatusInput};
 
 /// How often the status document, the outputs' counters and the recording's health are
 /// refreshed.
 const MAINTENANCE: Duration = Duration::from_millis(100);
-/// How often a `/diagnostics` message is recorded, ns.
+/// How often a `/diagnostics` message is recorded (and offered to the outputs), ns.
 const DIAGNOSTICS_NS: u64 = 1_000_000_000;
 /// Datagrams taken from the queue in one wake before frames are looked at again.
 const BATCH: usize = 512;
@@ -271,11 +272,14 @@ impl Running {
             .recorder
             .frame(garment, &frame, &skeleton, calibration.as_deref());
         if !parts.outputs.is_empty() {
+            let segments = calibration
+                .as_deref()
+                .and_then(|c| estimated_pose(&frame, &skeleton, c));
             let output = Arc::new(OutputFrame {
                 joints: frame.joints.clone(),
                 skeleton,
                 calibration,
-                segments: None,
+                segments,
                 emitted_ns: now_ns,
             });
             for worker in &parts.outputs {
@@ -365,11 +369,30 @@ impl Running {
         *self.parts.status.lock().expect("status lock") = document;
     }
 
+    /// The `/diagnostics` message, to the recording and the outputs (when either is there).
     fn diagnostics(&mut self, now_ns: u64) {
+        let recording = self.parts.recorder.path().is_some();
+        if !recording && self.parts.outputs.is_empty() {
+            return;
+        }
         let (counters, intake) = self.totals();
-        self.parts
-            .recorder
-            .diagnostics(now_ns, &counters, &intake, &self.latency);
+        let json = diagnostics_message(
+            now_ns,
+            &counters,
+            &intake,
+            &self.latency,
+            self.parts.recorder.dropped(),
+        );
+        self.parts.recorder.diagnostics(now_ns, &json);
+        if !self.parts.outputs.is_empty() {
+            let message = Arc::new(DiagnosticsMessage {
+                time_ns: now_ns,
+                json,
+            });
+            for worker in &self.parts.outputs {
+                worker.offer_diagnostics(&message);
+            }
+        }
     }
 
     fn command(&mut self, command: Command) {

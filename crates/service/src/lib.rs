@@ -7,7 +7,9 @@
 //! HMAC tag and replay window, docs/protocol.md), counted by what became of it, and given to
 //! its garment's pipeline. The frame loop wakes at each frame's due time (30 fps, frame time
 //! plus the jitter delay) and sends the frames to the outputs (stdout and file JSON lines,
-//! UDP, the VMC protocol for avatar apps ([`vmc`]), VRChat OSC trackers ([`vrchat`]); each on its own thread behind a bounded queue, [`OutputWorker`]), to the MCAP
+//! UDP, the VMC protocol for avatar apps ([`vmc`]), VRChat OSC trackers ([`vrchat`]), a
+//! Foxglove WebSocket server ([`foxglove`]); each on its own thread behind a bounded queue,
+//! [`OutputWorker`]), to the MCAP
 //! recording (`mocap-recording`, on its own writer thread) and to the metrics. Nothing that
 //! is slow — a full queue, a dead output, a full disk — ever blocks the socket or the frame
 //! loop: it is dropped and counted instead.
@@ -29,6 +31,7 @@
 #![deny(missing_docs)]
 
 pub mod config;
+pub mod foxglove;
 mod frame_loop;
 mod garments;
 mod http;
@@ -52,5 +55,5 @@ pub use hubclock::HubClock;
 pub use metrics::{IntakeCounters, Metrics};
 pub use models::{EstimatorChoice, LoadedEstimator, ModelError};
 pub use service::{LatencyStats, RunSummary, Service, ServiceError};
-pub use sink::{OutputFrame, OutputWorker, Sink, SinkStats};
+pub use sink::{DiagnosticsMessage, OutputFrame, OutputWorker, Sink, SinkStats};
 pub use socket::{BoundSocket, bind_udp};

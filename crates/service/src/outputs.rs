@@ -1,5 +1,7 @@
 //! The joint-angle outputs of `[output]` (docs/output.md): JSON lines on stdout and/or a
-//! file, one JSON datagram per frame to UDP targets, one VMC bundle per frame ([`crate::vmc`]), VRChat OSC trackers ([`crate::vrchat`]). Each is a [`Sink`] on its own
+//! file, one JSON datagram per frame to UDP targets, one VMC bundle per frame
+//! ([`crate::vmc`]), VRChat OSC trackers ([`crate::vrchat`]), a Foxglove WebSocket server
+//! ([`crate::foxglove`]). Each is a [`Sink`] on its own
 //! [`OutputWorker`] thread, so a stalled terminal, a slow disk or a dead UDP target never
 //! holds up the frame loop.
 
@@ -128,6 +130,9 @@ pub fn open(output: &OutputConfig) -> Result<Vec<OutputWorker>, String> {
         )
         .map_err(|e| format!("cannot open the VRChat output socket: {e}"))?;
         sinks.push(Box::new(sink));
+    }
+    if let Some(listen) = output.foxglove.listen {
+        sinks.push(Box::new(crate::foxglove::FoxgloveSink::start(listen)?));
     }
     sinks
         .into_iter()

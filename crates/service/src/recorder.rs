@@ -282,34 +282,36 @@ impl Recorder {
         }
     }
 
-    /// Record a diagnostics message.
-    pub fn diagnostics(
-        &mut self,
-        now_ns: u64,
-        counters: &Counters,
-        intake: &IntakeCounters,
-        latency: &hdrhistogram::Histogram<u64>,
-    ) {
-        let dropped = self.dropped();
-        let Some(writer) = &self.writer else { return };
-        let ms = |q: f64| latency.value_at_quantile(q) as f64 / 1000.0;
-        let message = Diagnostics {
-            time_ns: now_ns,
-            counters,
-            intake,
-            frame_latency_ms: BTreeMap::from([
-                ("p50", ms(0.5)),
-                ("p99", ms(0.99)),
-                ("max", latency.max() as f64 / 1000.0),
-            ]),
-            recording_dropped: dropped,
-        };
-        writer.try_write(Record::new(
-            &topic::DIAGNOSTICS,
-            now_ns,
-            serde_json::to_vec(&message).expect("serialisable"),
-        ));
+    /// Record a diagnostics message (from [`diagnostics_message`]).
+    pub fn diagnostics(&mut self, now_ns: u64, message: &[u8]) {
+        if let Some(writer) = &self.writer {
+            writer.try_write(Record::new(&topic::DIAGNOSTICS, now_ns, message.to_vec()));
+        }
     }
+}
+
+/// The `/diagnostics` message (JSON, schema `mocapd.Diagnostics`) at `now_ns`: the run's
+/// counters, the frame latency and how many records the recording dropped.
+pub fn diagnostics_message(
+    now_ns: u64,
+    counters: &Counters,
+    intake: &IntakeCounters,
+    latency: &hdrhistogram::Histogram<u64>,
+    recording_dropped: u64,
+) -> Vec<u8> {
+    let ms = |q: f64| latency.value_at_quantile(q) as f64 / 1000.0;
+    let message = Diagnostics {
+        time_ns: now_ns,
+        counters,
+        intake,
+        frame_latency_ms: BTreeMap::from([
+            ("p50", ms(0.5)),
+            ("p99", ms(0.99)),
+            ("max", latency.max() as f64 / 1000.0),
+        ]),
+        recording_dropped,
+    };
+    serde_json::to_vec(&message).expect("serialisable")
 }
 
 fn write_calibration(

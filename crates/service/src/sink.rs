@@ -3,7 +3,9 @@
 //! target that is down) never blocks the loop that builds the frames. The loop only
 //! [`OutputWorker::offer`]s each frame: when the queue is full the frame is dropped for
 //! that output and counted. Each worker keeps `sent`, `dropped` and `errors` counters that
-//! `/metrics` reports per output.
+//! `/metrics` reports per output. Once a second the loop also offers the `/diagnostics`
+//! message ([`DiagnosticsMessage`]) through the same queue, to the outputs that want it
+//! (Foxglove); it is not a frame and is not counted.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -29,12 +31,32 @@ pub struct OutputFrame {
     pub emitted_ns: u64,
 }
 
+/// The `/diagnostics` message of the recording (docs/output.md), once a second.
+#[derive(Debug, Clone)]
+pub struct DiagnosticsMessage {
+    /// Hub time of the message, ns.
+    pub time_ns: u64,
+    /// The JSON bytes, as recorded (schema `mocapd.Diagnostics`).
+    pub json: Vec<u8>,
+}
+
+/// What goes through an output's queue.
+enum Item {
+    Frame(Arc<OutputFrame>),
+    Diagnostics(Arc<DiagnosticsMessage>),
+}
+
 /// An output: what to do with each frame, on the worker's thread.
 pub trait Sink: Send + 'static {
     /// Its name in logs and metric labels (`stdout`, `udp`, `vmc`, `mqtt`, …).
     fn name(&self) -> &'static str;
     /// Send one frame. An error is counted and logged (rate-limited); the worker goes on.
     fn send(&mut self, frame: &OutputFrame) -> Result<(), String>;
+    /// Take the `/diagnostics` message; most outputs ignore it. Not counted as a frame: a
+    /// failure is logged only.
+    fn diagnostics(&mut self, _message: &DiagnosticsMessage) -> Result<(), String> {
+        Ok(())
+    }
     /// Called when the service stops, after the last frame.
     fn finish(&mut self) -> Result<(), String> {
         Ok(())
@@ -66,7 +88,7 @@ pub struct SinkStats {
 /// An output running on its own thread.
 pub struct OutputWorker {
     name: &'static str,
-    queue: Option<Sender<Arc<OutputFrame>>>,
+    queue: Option<Sender<Item>>,
     counters: Arc<SinkCounters>,
     thread: Option<JoinHandle<()>>,
 }
@@ -99,11 +121,19 @@ impl OutputWorker {
     /// Hand a frame over without waiting; counted as dropped when the queue is full.
     pub fn offer(&self, frame: &Arc<OutputFrame>) {
         let Some(queue) = &self.queue else { return };
-        match queue.try_send(Arc::clone(frame)) {
+        match queue.try_send(Item::Frame(Arc::clone(frame))) {
             Ok(()) => {}
             Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
                 self.counters.dropped.fetch_add(1, Ordering::Relaxed);
             }
+        }
+    }
+
+    /// Hand the `/diagnostics` message over without waiting; when the queue is full it is
+    /// skipped (the next one comes a second later) and not counted.
+    pub fn offer_diagnostics(&self, message: &Arc<DiagnosticsMessage>) {
+        if let Some(queue) = &self.queue {
+            let _ = queue.try_send(Item::Diagnostics(Arc::clone(message)));
         }
     }
 
@@ -136,9 +166,18 @@ impl Drop for OutputWorker {
     }
 }
 
-fn run(mut sink: Box<dyn Sink>, frames: &Receiver<Arc<OutputFrame>>, counters: &SinkCounters) {
+fn run(mut sink: Box<dyn Sink>, items: &Receiver<Item>, counters: &SinkCounters) {
     let mut logged_errors = 0u64;
-    for frame in frames {
+    for item in items {
+        let frame = match item {
+            Item::Frame(frame) => frame,
+            Item::Diagnostics(message) => {
+                if let Err(error) = sink.diagnostics(&message) {
+                    tracing::debug!(output = sink.name(), %error, "diagnostics not sent");
+                }
+                continue;
+            }
+        };
         match sink.send(&frame) {
             Ok(()) => {
                 counters.sent.fetch_add(1, Ordering::Relaxed);

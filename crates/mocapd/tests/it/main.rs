@@ -10,6 +10,7 @@ mod cli_support;
 mod export_bvh;
 mod gate_floor;
 mod osc_support;
+mod output_foxglove;
 mod output_vmc;
 mod output_vrchat;
 mod recording_schemas;

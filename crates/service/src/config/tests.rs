@@ -131,3 +131,35 @@ fn vrchat_trackers_are_named_distinct_and_at_most_eight() {
         .to_string();
     assert!(e.contains("output.vrchat.user_height_m"), "{e}");
 }
+
+#[test]
+fn the_foxglove_server_listens_on_a_port_of_its_own() {
+    let parse = |text: &str| Config::parse(text, Path::new("x.toml"));
+    assert_eq!(Config::default().output.foxglove.listen, None);
+    let config = parse("[output.foxglove]\nlisten = \"127.0.0.1:8765\"\n").unwrap();
+    assert_eq!(
+        config.output.foxglove.listen,
+        Some("127.0.0.1:8765".parse().unwrap())
+    );
+    let one_line = |text: &str| {
+        let e = parse(text).unwrap_err().to_string();
+        assert_eq!(e.lines().count(), 1, "{e}");
+        e
+    };
+    let e = one_line("[output.foxglove]\nlisten = \"localhost\"\n");
+    assert!(e.contains("listen") && e.contains("x.toml"), "{e}");
+    let e = one_line("[output.foxglove]\nlisten = \"127.0.0.1:0\"\n");
+    assert!(
+        e.contains("output.foxglove.listen") && e.contains("port"),
+        "{e}"
+    );
+    let e = one_line("[output.foxglove]\nlisten = \"0.0.0.0:9751\"\n");
+    assert!(
+        e.contains("output.foxglove.listen") && e.contains("http.bind"),
+        "{e}"
+    );
+    let e = one_line("[output.foxglove]\nport = 8765\n");
+    assert!(e.contains("port"), "{e}");
+    // With the API off, its port is free.
+    parse("[output.foxglove]\nlisten = \"127.0.0.1:9751\"\n[http]\nenabled = false\n").unwrap();
+}

@@ -87,7 +87,33 @@ impl Config {
         }
         self.validate_garments()?;
         self.validate_vrchat()?;
+        self.validate_foxglove()?;
         self.validate_http()
+    }
+
+    /// `[output.foxglove]`: a port, and not the HTTP API's address.
+    fn validate_foxglove(&self) -> Result<(), ConfigError> {
+        let Some(listen) = self.output.foxglove.listen else {
+            return Ok(());
+        };
+        if listen.port() == 0 {
+            return Err(ConfigError::Invalid {
+                key: "output.foxglove.listen",
+                value: listen.to_string(),
+                expected: "an address with a port (Foxglove's usual one is 8765)",
+            });
+        }
+        let http = self.http.bind;
+        let overlaps =
+            listen.ip() == http.ip() || listen.ip().is_unspecified() || http.ip().is_unspecified();
+        if self.http.enabled && listen.port() == http.port() && overlaps {
+            return Err(ConfigError::Invalid {
+                key: "output.foxglove.listen",
+                value: listen.to_string(),
+                expected: "another port than the HTTP API's (http.bind)",
+            });
+        }
+        Ok(())
     }
 
     /// `[output.vrchat]`: 1–8 distinct trackers and a human height.
