@@ -34,16 +34,16 @@ use crate::http::{CalibrationMode, Command};
 use crate::hubclock::HubClock;
 use crate::ingest::{Datagram, IngestCounters};
 use crate::metrics::{IntakeCounters, Metrics};
-use crate::recorder::{Recorder, StartError};
+use crate::recorder::{Recorder, StartError, diagnostics_message};
 use crate::recordings;
 use crate::service::{LatencyStats, RunSummary, ServiceError};
-use crate::sink::{OutputFrame, OutputWorker, SinkStats};
+use crate::sink::{DiagnosticsMessage, OutputFrame, OutputWorker, SinkStats};
 use crate::status::{self, StatusInput};
 
 /// How often the status document, the outputs' counters and the recording's health are
 /// refreshed.
 const MAINTENANCE: Duration = Duration::from_millis(100);
-/// How often a `/diagnostics` message is recorded, ns.
+/// How often a `/diagnostics` message is recorded (and offered to the outputs), ns.
 const DIAGNOSTICS_NS: u64 = 1_000_000_000;
 /// Datagrams taken from the queue in one wake before frames are looked at again.
 const BATCH: usize = 512;
@@ -370,11 +370,30 @@ impl Running {
         *self.parts.status.lock().expect("status lock") = document;
     }
 
+    /// The `/diagnostics` message, to the recording and the outputs (when either is there).
     fn diagnostics(&mut self, now_ns: u64) {
+        let recording = self.parts.recorder.path().is_some();
+        if !recording && self.parts.outputs.is_empty() {
+            return;
+        }
         let (counters, intake) = self.totals();
-        self.parts
-            .recorder
-            .diagnostics(now_ns, &counters, &intake, &self.latency);
+        let json = diagnostics_message(
+            now_ns,
+            &counters,
+            &intake,
+            &self.latency,
+            self.parts.recorder.dropped(),
+        );
+        self.parts.recorder.diagnostics(now_ns, &json);
+        if !self.parts.outputs.is_empty() {
+            let message = Arc::new(DiagnosticsMessage {
+                time_ns: now_ns,
+                json,
+            });
+            for worker in &self.parts.outputs {
+                worker.offer_diagnostics(&message);
+            }
+        }
     }
 
     /// `POST /calibrate`: make the request of `mode` to one garment or to every garment,
