@@ -10,6 +10,20 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash training/setup.sh
 export MOCAP_PYTHON="$PWD/.venv/bin/python"
 
+# Debian packages that tests drive for real: headless Chromium for the live 3D view. As
+# root they are installed when missing; otherwise the tests that need them skip with a
+# notice (under CI=true they fail).
+missing=()
+command -v chromium >/dev/null || missing+=(chromium)
+if ((${#missing[@]})); then
+    if [[ $(id -u) -eq 0 ]] && command -v apt-get >/dev/null; then
+        apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
+    else
+        echo "test-all: NOTICE: ${missing[*]} missing and not root: the tests that need them skip"
+    fi
+fi
+
 cargo test --workspace --locked
 "$MOCAP_PYTHON" -m pytest -q training/tests
 

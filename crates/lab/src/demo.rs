@@ -39,6 +39,8 @@ pub struct DemoOptions {
     pub out: PathBuf,
     /// Draw the live table.
     pub table: bool,
+    /// Address of the HTTP API and its live 3D view (default: loopback, a free port).
+    pub http: Option<std::net::SocketAddr>,
 }
 
 /// What the demo measured.
@@ -69,7 +71,9 @@ pub async fn run(
     options: DemoOptions,
 ) -> Result<DemoSummary, ServiceError> {
     config.network.bind = "127.0.0.1:0".parse().expect("valid address");
-    config.http.bind = "127.0.0.1:0".parse().expect("valid address");
+    config.http.bind = options
+        .http
+        .unwrap_or_else(|| "127.0.0.1:0".parse().expect("valid address"));
     config.output.stdout = false;
     config.recording.path = Some(options.out.clone());
     let skeleton = config
@@ -77,6 +81,9 @@ pub async fn run(
         .map_err(|e| ServiceError::Output(e.to_string()))?;
     let service = Service::bind(config, skeleton.clone(), estimator)?;
     let target = service.garment_socket().local_addr;
+    if let Some(addr) = service.http_addr() {
+        println!("live 3D view: http://{addr}/ (HTTP API on the same address)");
+    }
     let records = service.record_sender();
     let mut frames = service.subscribe();
     let subject = Subject::generate(options.subject, 0);

@@ -262,6 +262,10 @@ pub struct DemoArgs {
     /// Serve the live topics to the Foxglove app on this address (e.g. 127.0.0.1:8765).
     #[arg(long, value_name = "HOST:PORT")]
     pub foxglove: Option<SocketAddr>,
+    /// Serve the HTTP API and the live 3D view on this address (default: loopback, a free
+    /// port; the URL is printed).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub http: Option<SocketAddr>,
     /// The estimator.
     #[command(flatten)]
     pub estimator: EstimatorArgs,

@@ -135,6 +135,7 @@ pub fn demo(args: &crate::args::DemoArgs) -> anyhow::Result<()> {
         seed: args.seed,
         out: args.out.clone(),
         table: !args.no_table,
+        http: args.http,
     };
     println!(
         "mocapd demo: a simulated {} garment ({}, subject {}) streams over loopback UDP for {:.0} s; hold still, the first 3 s are the calibration T-pose",

@@ -420,6 +420,8 @@ pub struct HttpConfig {
     pub bind: SocketAddr,
     /// Serve the API.
     pub enabled: bool,
+    /// Serve the live 3D view at `GET /` (its frames at `GET /live`).
+    pub live_view: bool,
     /// Bearer token that every `POST` must carry (`Authorization: Bearer <token>`); required
     /// when `bind` is not a loopback address. `MOCAPD_API_TOKEN` or `--api-token` set it too.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -431,6 +433,7 @@ impl Default for HttpConfig {
         Self {
             bind: SocketAddr::from(([127, 0, 0, 1], DEFAULT_HTTP_PORT)),
             enabled: true,
+            live_view: true,
             token: None,
         }
     }

@@ -86,6 +86,8 @@ pub struct ApiState {
     pub recordings_dir: PathBuf,
     /// The socket reader's counts, read at each scrape.
     pub ingest: Arc<IngestCounters>,
+    /// The live view's frames (`GET /live`); `None` when `http.live_view` is off.
+    pub live: Option<crate::web::LiveFeed>,
 }
 
 /// SHA-256 of a token, as [`ApiState::token_sha256`] holds it.
@@ -102,6 +104,7 @@ pub fn router(state: ApiState) -> Router {
         .route("/calibrate", post(calibrate))
         .route("/recording/start", post(start_recording))
         .route("/recording/stop", post(stop_recording))
+        .merge(crate::web::routes())
         .with_state(state)
 }
 

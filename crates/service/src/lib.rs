@@ -48,6 +48,7 @@ mod socket;
 mod status;
 pub mod vmc;
 pub mod vrchat;
+pub mod web;
 
 pub use config::{Config, ConfigError, GarmentConfig, Secret};
 pub use http::{ApiState, Command};

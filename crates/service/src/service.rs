@@ -29,7 +29,7 @@ use crate::metrics::{IntakeCounters, Metrics};
 use crate::models::{LoadedEstimator, ModelError};
 use crate::outputs;
 use crate::recorder::Recorder;
-use crate::sink::SinkStats;
+use crate::sink::{OutputWorker, SinkStats};
 use crate::socket::{BoundSocket, bind_udp};
 
 /// Why the service could not start or stopped with an error.
@@ -237,7 +237,16 @@ impl Service {
                 .start_at(path, &[])
                 .map_err(|e| ServiceError::Output(e.to_string()))?;
         }
-        let outputs = outputs::open(&config.output).map_err(ServiceError::Output)?;
+        let mut outputs = outputs::open(&config.output).map_err(ServiceError::Output)?;
+        let live = if http.is_some() && config.http.live_view {
+            let (sink, feed) = crate::web::LiveFeed::new();
+            let worker = OutputWorker::spawn(Box::new(sink), outputs::OUTPUT_QUEUE_FRAMES)
+                .map_err(|e| ServiceError::Output(format!("cannot start the live view: {e}")))?;
+            outputs.push(worker);
+            Some(feed)
+        } else {
+            None
+        };
         let socket = tokio::net::UdpSocket::from_std(garment).map_err(ServiceError::Socket)?;
         let (queue, datagrams) = crossbeam_channel::bounded(config.network.ingest_queue);
         let settings = config.pipeline_settings();
@@ -273,6 +282,7 @@ impl Service {
                         .map(|t| http::token_digest(t.expose())),
                     recordings_dir: config.recording.dir.clone(),
                     ingest: Arc::clone(&ingest_counters),
+                    live,
                 };
                 let listener = tokio::net::TcpListener::from_std(listener).map_err(|source| {
                     ServiceError::Bind {

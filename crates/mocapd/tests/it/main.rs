@@ -9,6 +9,7 @@ mod bvh_support;
 mod cli_support;
 mod export_bvh;
 mod gate_floor;
+mod live_view;
 mod osc_support;
 mod output_foxglove;
 mod output_vmc;

@@ -10,53 +10,17 @@
 //! drops none (`/metrics`), and SIGTERM still stops the service at once.
 
 use std::collections::{HashMap, HashSet};
-use std::net::{SocketAddr, TcpListener, UdpSocket};
+use std::net::{SocketAddr, TcpListener};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::api_support::{get, metric, pace, temp_dir, trial};
 use crate::bvh_support::python_with;
+use crate::cli_support::{Running, free_tcp_port, free_udp_port};
 use mocap_kinematics::Skeleton;
 use mocap_recording::{RecordingReader, topic};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use serde_json::Value;
-
-fn free_tcp_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn free_udp_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// A child process killed when the test ends, however it ends.
-struct Running(Option<Child>);
-
-impl Running {
-    fn child(&mut self) -> &mut Child {
-        self.0.as_mut().expect("running")
-    }
-    fn take(&mut self) -> Child {
-        self.0.take().expect("running")
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        if let Some(mut child) = self.0.take() {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
-    }
-}
 
 fn client(python: &std::path::Path, url: &str, seconds: f64, stall: bool) -> Running {
     let script = mocap_testdata::workspace_root().join("tests/python/foxglove_client.py");
