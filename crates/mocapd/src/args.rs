@@ -96,6 +96,11 @@ pub struct RunArgs {
     /// open ws://ADDR there).
     #[arg(long, value_name = "HOST:PORT")]
     pub foxglove: Option<SocketAddr>,
+    /// Publish each frame (JSON, QoS 0) to mocapd/<hub>/<garment>/joints and a retained
+    /// status to mocapd/<hub>/status on this MQTT broker; hub name, credentials:
+    /// [output.mqtt].
+    #[arg(long, value_name = "mqtt://HOST:PORT")]
+    pub mqtt: Option<String>,
     /// Do not write joint angles to stdout.
     #[arg(long)]
     pub quiet: bool,
@@ -153,6 +158,9 @@ impl RunArgs {
         }
         if let Some(foxglove) = self.foxglove {
             config.output.foxglove.listen = Some(foxglove);
+        }
+        if let Some(url) = &self.mqtt {
+            config.output.mqtt.url = Some(url.clone());
         }
         if self.quiet {
             config.output.stdout = false;
@@ -266,6 +274,9 @@ pub struct DemoArgs {
     /// port; the URL is printed).
     #[arg(long, value_name = "HOST:PORT")]
     pub http: Option<SocketAddr>,
+    /// Publish each frame and a retained status to this MQTT broker.
+    #[arg(long, value_name = "mqtt://HOST:PORT")]
+    pub mqtt: Option<String>,
     /// The estimator.
     #[command(flatten)]
     pub estimator: EstimatorArgs,

@@ -124,6 +124,9 @@ pub fn demo(args: &crate::args::DemoArgs) -> anyhow::Result<()> {
     if let Some(foxglove) = args.foxglove {
         config.output.foxglove.listen = Some(foxglove);
     }
+    if let Some(url) = &args.mqtt {
+        config.output.mqtt.url = Some(url.clone());
+    }
     config.validate()?;
     let skeleton = config.load_skeleton()?;
     let estimator = mocap_service::models::configured_estimator(&config, &skeleton)?;
@@ -147,6 +150,14 @@ pub fn demo(args: &crate::args::DemoArgs) -> anyhow::Result<()> {
     if let Some(addr) = config.output.foxglove.listen {
         println!(
             "Foxglove live: in the Foxglove app, Open connection → Foxglove WebSocket → ws://{addr}"
+        );
+    }
+    if let Some(url) = &config.output.mqtt.url {
+        let hub = (config.output.mqtt.hub.clone()).unwrap_or_else(mocap_service::mqtt::default_hub);
+        println!(
+            "MQTT: frames on {} and the hub's status on {} at {url} (mosquitto_sub -h HOST -t 'mocapd/#' -v)",
+            mocap_service::mqtt::joints_topic(&hub, 1).replace("/1/", "/<garment>/"),
+            mocap_service::mqtt::status_topic(&hub),
         );
     }
     let summary = runtime()?.block_on(mocap_lab::demo::run(config, estimator, options))?;

@@ -337,6 +337,8 @@ pub struct OutputConfig {
     pub vrchat: VrchatConfig,
     /// Serve the live topics to the Foxglove app (docs/output.md, "Foxglove live").
     pub foxglove: FoxgloveConfig,
+    /// Publish frames and the hub's status to an MQTT broker (docs/output.md, "MQTT").
+    pub mqtt: MqttConfig,
 }
 
 impl Default for OutputConfig {
@@ -348,6 +350,7 @@ impl Default for OutputConfig {
             vmc: None,
             vrchat: VrchatConfig::default(),
             foxglove: FoxgloveConfig::default(),
+            mqtt: MqttConfig::default(),
         }
     }
 }
@@ -361,6 +364,27 @@ pub struct FoxgloveConfig {
     /// what it shows is the wearer's movement: keep it on loopback unless the network is
     /// trusted.
     pub listen: Option<SocketAddr>,
+}
+
+/// `[output.mqtt]`: each frame to `mocapd/<hub>/<garment>/joints`, a retained status on
+/// `mocapd/<hub>/status`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MqttConfig {
+    /// The broker, `mqtt://HOST[:PORT]` (port 1883 by default; plain TCP, no TLS); none: off.
+    pub url: Option<String>,
+    /// The hub's name in the topics, one topic level (no `/`, `+`, `#` or spaces); by
+    /// default the machine's host name, with every other character than letters, digits,
+    /// `-`, `_` and `.` made `-`.
+    pub hub: Option<String>,
+    /// The MQTT client id (default `mocapd-<hub>`): unique per broker, or the broker drops
+    /// the other connection of the same id.
+    pub client_id: Option<String>,
+    /// User name, when the broker asks for one.
+    pub username: Option<String>,
+    /// Its password (sent only with `username`; never logged).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub password: Option<Secret>,
 }
 
 /// `[output.vrchat]`: VRChat OSC trackers.

@@ -8,7 +8,8 @@
 //! its garment's pipeline. The frame loop wakes at each frame's due time (30 fps, frame time
 //! plus the jitter delay) and sends the frames to the outputs (stdout and file JSON lines,
 //! UDP, the VMC protocol for avatar apps ([`vmc`]), VRChat OSC trackers ([`vrchat`]), a
-//! Foxglove WebSocket server ([`foxglove`]); each on its own thread behind a bounded queue,
+//! Foxglove WebSocket server ([`foxglove`]), an MQTT broker ([`mqtt`]); each on its own
+//! thread behind a bounded queue,
 //! [`OutputWorker`]), to the MCAP
 //! recording (`mocap-recording`, on its own writer thread) and to the metrics. Nothing that
 //! is slow — a full queue, a dead output, a full disk — ever blocks the socket or the frame
@@ -39,6 +40,7 @@ mod hubclock;
 mod ingest;
 pub mod metrics;
 pub mod models;
+pub mod mqtt;
 mod outputs;
 mod recorder;
 pub mod recordings;

@@ -1,7 +1,8 @@
 //! The joint-angle outputs of `[output]` (docs/output.md): JSON lines on stdout and/or a
 //! file, one JSON datagram per frame to UDP targets, one VMC bundle per frame
 //! ([`crate::vmc`]), VRChat OSC trackers ([`crate::vrchat`]), a Foxglove WebSocket server
-//! ([`crate::foxglove`]). Each is a [`Sink`] on its own
+//! ([`crate::foxglove`]), frames and a status to an MQTT broker ([`crate::mqtt`]). Each
+//! is a [`Sink`] on its own
 //! [`OutputWorker`] thread, so a stalled terminal, a slow disk or a dead UDP target never
 //! holds up the frame loop.
 
@@ -133,6 +134,9 @@ pub fn open(output: &OutputConfig) -> Result<Vec<OutputWorker>, String> {
     }
     if let Some(listen) = output.foxglove.listen {
         sinks.push(Box::new(crate::foxglove::FoxgloveSink::start(listen)?));
+    }
+    if let Some(sink) = crate::mqtt::MqttSink::start(&output.mqtt)? {
+        sinks.push(Box::new(sink));
     }
     sinks
         .into_iter()

@@ -163,3 +163,68 @@ fn the_foxglove_server_listens_on_a_port_of_its_own() {
     // With the API off, its port is free.
     parse("[output.foxglove]\nlisten = \"127.0.0.1:9751\"\n[http]\nenabled = false\n").unwrap();
 }
+
+#[test]
+fn the_mqtt_output_needs_an_mqtt_url_and_a_topic_level_hub() {
+    let parse = |text: &str| Config::parse(text, Path::new("x.toml"));
+    assert_eq!(Config::default().output.mqtt, MqttConfig::default());
+    assert_eq!(Config::default().output.mqtt.url, None);
+    let config = parse(
+        "[output.mqtt]\nurl = \"mqtt://broker.local\"\nhub = \"studio-a\"\nclient_id = \"a1\"\nusername = \"hub\"\npassword = \"hunter2-hunter2\"\n",
+    )
+    .unwrap();
+    let mqtt = &config.output.mqtt;
+    assert_eq!(mqtt.url.as_deref(), Some("mqtt://broker.local"));
+    assert_eq!(mqtt.hub.as_deref(), Some("studio-a"));
+    assert_eq!(mqtt.client_id.as_deref(), Some("a1"));
+    assert_eq!(mqtt.password.as_ref().unwrap().expose(), "hunter2-hunter2");
+    // The password never prints, nor is recorded.
+    assert!(!format!("{config:?}").contains("hunter2"));
+    assert!(!config.to_redacted_toml().contains("hunter2"));
+    // No port: MQTT's own.
+    assert_eq!(
+        crate::mqtt::parse_url(mqtt.url.as_ref().unwrap())
+            .unwrap()
+            .port,
+        1883
+    );
+    let one_line = |text: &str| {
+        let e = parse(text).unwrap_err().to_string();
+        assert_eq!(e.lines().count(), 1, "{e}");
+        e
+    };
+    for url in [
+        "http://x",
+        "mqtt://",
+        "mqtts://x:8883",
+        "mqtt://x:0",
+        "x:1883",
+    ] {
+        let e = one_line(&format!("[output.mqtt]\nurl = \"{url}\"\n"));
+        assert!(
+            e.contains("output.mqtt.url") && e.contains(url) && e.contains("mqtt://HOST[:PORT]"),
+            "{e}"
+        );
+    }
+    let e = one_line("[output.mqtt]\nurl = \"mqtt://u:hunter2@x\"\n");
+    assert!(
+        e.contains("output.mqtt.username") && !e.contains("hunter2"),
+        "{e}"
+    );
+    for hub in ["a/b", "+", "studio #1", ""] {
+        let e = one_line(&format!("[output.mqtt]\nhub = \"{hub}\"\n"));
+        assert!(
+            e.contains("output.mqtt.hub") && e.contains("topic level"),
+            "{e}"
+        );
+    }
+    let e = one_line("[output.mqtt]\nclient_id = \"\"\n");
+    assert!(e.contains("output.mqtt.client_id"), "{e}");
+    let e = one_line("[output.mqtt]\npassword = \"hunter2\"\n");
+    assert!(
+        e.contains("output.mqtt.password") && !e.contains("hunter2"),
+        "{e}"
+    );
+    let e = one_line("[output.mqtt]\nbroker = \"mqtt://x\"\n");
+    assert!(e.contains("broker"), "{e}");
+}

@@ -88,6 +88,7 @@ impl Config {
         self.validate_garments()?;
         self.validate_vrchat()?;
         self.validate_foxglove()?;
+        self.validate_mqtt()?;
         self.validate_http()
     }
 
@@ -111,6 +112,49 @@ impl Config {
                 key: "output.foxglove.listen",
                 value: listen.to_string(),
                 expected: "another port than the HTTP API's (http.bind)",
+            });
+        }
+        Ok(())
+    }
+
+    /// `[output.mqtt]`: an `mqtt://` URL, a hub name that is one topic level, a client id,
+    /// and a password only with a user name.
+    fn validate_mqtt(&self) -> Result<(), ConfigError> {
+        let mqtt = &self.output.mqtt;
+        if let Some(url) = &mqtt.url {
+            crate::mqtt::parse_url(url).map_err(|expected| ConfigError::Invalid {
+                key: "output.mqtt.url",
+                // Credentials in the URL are refused, and not shown.
+                value: match url.split_once('@') {
+                    Some((_, host)) => format!("\"mqtt://<redacted>@{host}\""),
+                    None => format!("{url:?}"),
+                },
+                expected,
+            })?;
+        }
+        if let Some(hub) = &mqtt.hub
+            && !crate::mqtt::valid_topic_level(hub)
+        {
+            return Err(ConfigError::Invalid {
+                key: "output.mqtt.hub",
+                value: format!("{hub:?}"),
+                expected: "one topic level: 1 to 64 characters without `/`, `+`, `#`, spaces or control characters",
+            });
+        }
+        if let Some(id) = &mqtt.client_id
+            && (id.is_empty() || id.len() > 256 || id.chars().any(char::is_control))
+        {
+            return Err(ConfigError::Invalid {
+                key: "output.mqtt.client_id",
+                value: format!("{id:?}"),
+                expected: "1 to 256 characters without control characters (or leave it out: mocapd-<hub>)",
+            });
+        }
+        if mqtt.password.is_some() && mqtt.username.is_none() {
+            return Err(ConfigError::Invalid {
+                key: "output.mqtt.password",
+                value: "<redacted>".into(),
+                expected: "a password goes with output.mqtt.username (MQTT sends none alone)",
             });
         }
         Ok(())
