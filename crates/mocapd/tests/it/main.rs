@@ -12,6 +12,7 @@ mod gate_floor;
 mod live_view;
 mod osc_support;
 mod output_foxglove;
+mod output_mqtt;
 mod output_vmc;
 mod output_vrchat;
 mod recording_schemas;
