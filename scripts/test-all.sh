@@ -10,11 +10,13 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash training/setup.sh
 export MOCAP_PYTHON="$PWD/.venv/bin/python"
 
-# Debian packages that tests drive for real: headless Chromium for the live 3D view. As
-# root they are installed when missing; otherwise the tests that need them skip with a
-# notice (under CI=true they fail).
+# Debian packages that tests drive for real: headless Chromium for the live 3D view, a
+# mosquitto broker and its clients for the MQTT output. As root they are installed when
+# missing; otherwise the tests that need them skip with a notice (under CI=true they fail).
 missing=()
 command -v chromium >/dev/null || missing+=(chromium)
+{ command -v mosquitto || [[ -x /usr/sbin/mosquitto ]]; } >/dev/null || missing+=(mosquitto)
+command -v mosquitto_sub >/dev/null || missing+=(mosquitto-clients)
 if ((${#missing[@]})); then
     if [[ $(id -u) -eq 0 ]] && command -v apt-get >/dev/null; then
         apt-get update -qq

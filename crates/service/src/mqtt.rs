@@ -14,7 +14,7 @@
 //! feature to add).
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -165,6 +165,8 @@ struct Shared {
     hub: String,
     connected: AtomicBool,
     stopping: AtomicBool,
+    /// When the current connection was made, Unix ms.
+    since_unix_ms: AtomicU64,
     /// The garments heard so far, listed in the online status.
     garments: Mutex<Vec<u16>>,
 }
@@ -182,7 +184,7 @@ impl Shared {
             "version": env!("CARGO_PKG_VERSION"),
             "garments": garments,
             "joints_topic": format!("{TOPIC_ROOT}/{}/+/joints", self.hub),
-            "since_unix_ms": unix_ms(),
+            "since_unix_ms": self.since_unix_ms.load(Ordering::Acquire),
         })
         .to_string()
     }
@@ -243,6 +245,7 @@ impl MqttSink {
             hub,
             connected: AtomicBool::new(false),
             stopping: AtomicBool::new(false),
+            since_unix_ms: AtomicU64::new(0),
             garments: Mutex::new(Vec::new()),
         });
         let (wake, woken) = crossbeam_channel::bounded::<()>(0);
@@ -306,6 +309,7 @@ fn keep_connected(
                 if shared.stopping.load(Ordering::Acquire) {
                     break;
                 }
+                shared.since_unix_ms.store(unix_ms(), Ordering::Release);
                 shared.connected.store(true, Ordering::Release);
                 backoff = BACKOFF_FIRST;
                 failures = 0;

@@ -237,6 +237,18 @@ fn frames_total(http: SocketAddr) -> f64 {
     .unwrap_or(0.0)
 }
 
+/// Stop the service: the frames it emitted for garment 1 and the mqtt output's counters.
+fn stop(running: crate::service_support::Running) -> (u64, mocap_service::SinkStats) {
+    let summary = running.stop();
+    let stats = summary
+        .outputs
+        .iter()
+        .find(|(n, _)| *n == "mqtt")
+        .unwrap()
+        .1;
+    (summary.garments[&1].frames, stats)
+}
+
 /// Frame numbers that follow one another.
 fn assert_consecutive(numbers: &[u64], what: &str) {
     assert!(
@@ -266,15 +278,7 @@ fn a_subscriber_gets_every_frame_in_order_and_the_hub_status() {
     assert_eq!(status["version"], env!("CARGO_PKG_VERSION"), "{status}");
     assert_eq!(status["garments"], serde_json::json!([1]), "{status}");
     let (sent, dropped, errors) = mqtt_counters(http);
-    let summary = running.stop();
-
-    let emitted = summary.garments[&1].frames;
-    let stats = summary
-        .outputs
-        .iter()
-        .find(|(n, _)| *n == "mqtt")
-        .unwrap()
-        .1;
+    let (emitted, stats) = stop(running);
     assert!(emitted >= 150, "{emitted} frames");
     assert_eq!(
         (stats.sent, stats.dropped, stats.errors),
@@ -368,16 +372,9 @@ fn the_frame_rate_holds_while_the_broker_is_killed_and_restarted() {
     let reconnect_s = back.duration_since(restarted).as_secs_f64();
     streamer.join().unwrap();
     let (_, _, errors_end) = mqtt_counters(http);
-    let summary = running.stop();
+    let (emitted, stats) = stop(running);
 
     let fps_down = frames_down / down_s;
-    let emitted = summary.garments[&1].frames;
-    let stats = summary
-        .outputs
-        .iter()
-        .find(|(n, _)| *n == "mqtt")
-        .unwrap()
-        .1;
     let after: Vec<u64> = second.frames(&topic).iter().map(|f| f.1).collect();
     eprintln!(
         "mqtt restart: {frames_down} frames in {down_s:.2} s with the broker down ({fps_down:.1} fps); \
