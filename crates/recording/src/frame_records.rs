@@ -32,10 +32,11 @@ struct SensorOrientations<'a> {
 
 /// The records of one frame, logged when it was due (or at the file's latest log time, if
 /// that is later); publish time is the frame's own time, which the messages also carry.
+/// `poses` is the frame's [`estimated_pose`], if it has one (its `/tf`).
 pub fn frame_records(
     frame: &FrameOutput,
     skeleton: &Skeleton,
-    calibration: Option<&Calibration>,
+    poses: Option<&[SegmentPose]>,
 ) -> Vec<Record> {
     let time_ns = frame.joints.time_ns;
     let stamp = |topic, data: Vec<u8>| Record {
@@ -62,8 +63,8 @@ pub fn frame_records(
             serde_json::to_vec(&sensors).expect("serialisable"),
         ),
     ];
-    if let Some(poses) = calibration.and_then(|c| estimated_pose(frame, skeleton, c)) {
-        records.push(stamp(&topic::TF, tf_message(time_ns, skeleton, &poses)));
+    if let Some(poses) = poses {
+        records.push(stamp(&topic::TF, tf_message(time_ns, skeleton, poses)));
     }
     records
 }

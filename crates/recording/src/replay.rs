@@ -19,7 +19,7 @@ use mocap_pipeline::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::frame_records::frame_records;
+use crate::frame_records::{estimated_pose, frame_records};
 use crate::{
     Record, RecordedMessage, RecordingReader, RecordingSummary, RecordingWriter, WriterOptions,
     legacy, topic,
@@ -316,7 +316,10 @@ pub fn replay_to_file(
                 frame_error.get_or_insert(error);
             }
         }
-        for record in frame_records(frame, &skeleton, pipeline.calibration()) {
+        let poses = pipeline
+            .calibration()
+            .and_then(|c| estimated_pose(frame, &skeleton, c));
+        for record in frame_records(frame, &skeleton, poses.as_deref()) {
             if let Err(error) = writer.write(record) {
                 frame_error.get_or_insert(error);
             }

@@ -269,13 +269,18 @@ impl Running {
                 .insert(garment, Arc::new(calibration.clone()));
         }
         let calibration = self.calibrations.get(&garment).cloned();
+        // Once per frame, for the recording's `/tf` and the outputs alike.
+        let segments = if parts.recorder.path().is_some() || !parts.outputs.is_empty() {
+            calibration
+                .as_deref()
+                .and_then(|c| estimated_pose(&frame, &skeleton, c))
+        } else {
+            None
+        };
         parts
             .recorder
-            .frame(garment, &frame, &skeleton, calibration.as_deref());
+            .frame(garment, &frame, &skeleton, segments.as_deref());
         if !parts.outputs.is_empty() {
-            let segments = calibration
-                .as_deref()
-                .and_then(|c| estimated_pose(&frame, &skeleton, c));
             let output = Arc::new(OutputFrame {
                 joints: frame.joints.clone(),
                 skeleton,

@@ -12,7 +12,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use mocap_kinematics::{Calibration, Skeleton};
+use mocap_kinematics::{Calibration, SegmentPose, Skeleton};
 use serde::Serialize;
 
 use mocap_pipeline::{Counters, FrameOutput, PipelineSettingsRecord};
@@ -263,13 +263,14 @@ impl Recorder {
         }
     }
 
-    /// Record a frame of `garment` (and the calibration it brought, if any).
+    /// Record a frame of `garment` (and the calibration it brought, if any), with its
+    /// estimated skeleton if it has one.
     pub fn frame(
         &mut self,
         garment: u16,
         frame: &FrameOutput,
         skeleton: &Skeleton,
-        calibration: Option<&Calibration>,
+        poses: Option<&[SegmentPose]>,
     ) {
         let Some(writer) = &self.writer else { return };
         if let Some(new) = &frame.new_calibration
@@ -277,7 +278,7 @@ impl Recorder {
         {
             tracing::warn!(%error, "could not record the calibration");
         }
-        for record in frame_records(frame, skeleton, calibration) {
+        for record in frame_records(frame, skeleton, poses) {
             writer.try_write(record);
         }
     }
