@@ -1,14 +1,21 @@
 #!/usr/bin/env bash
 # Every test of mocapd, from a fresh clone: installs what it needs (the Python venv for the
-# training tests and the independent MCAP reader), then runs the Rust and Python suites, every
-# fuzz target for a bounded time (scripts/fuzz.sh) and, as root, installs the Debian package
-# for real (scripts/package-test.sh).
+# training tests and the independent MCAP reader), then runs the Rust and Python suites, as
+# root installs the Debian package for real (scripts/package-test.sh), and runs every fuzz
+# target for a bounded time (scripts/fuzz.sh).
 # Under CI=true, tests that need ../shared/data fail when it is missing instead of skipping.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
 bash training/setup.sh
 export MOCAP_PYTHON="$PWD/.venv/bin/python"
+
+# What the run occupies on disk, printed at each stage so a full disk is diagnosable.
+disk_report() {
+    echo "test-all: disk $1: $(df -h --output=avail . | tail -1 | tr -d ' ') free;" \
+        "$(du -sh target .venv fuzz/target 2>/dev/null | awk '{printf "%s %s  ", $2, $1}')"
+}
+disk_report "after the Python venv"
 
 # Debian packages that tests drive for real: headless Chromium for the live 3D view, a
 # mosquitto broker and its clients for the MQTT output. As root they are installed when
@@ -27,7 +34,23 @@ if ((${#missing[@]})); then
 fi
 
 cargo test --workspace --locked
+disk_report "after the Rust tests"
 "$MOCAP_PYTHON" -m pytest -q training/tests
+
+# The Debian package, installed for real from the test build (needs root for dpkg).
+if [[ $(id -u) -eq 0 ]] && command -v dpkg >/dev/null; then
+    ./scripts/package-test.sh
+else
+    echo "test-all: NOTICE: not root (or no dpkg): scripts/package-test.sh, the Debian package test, did not run"
+fi
+
+# CI machines have little disk: the fuzz build (its own flags, its own target dir) would
+# otherwise sit beside the whole test build. Every step that needs the test build has run.
+if [[ "${CI:-}" == "true" ]]; then
+    disk_report "before the fuzz build"
+    echo "test-all: CI: removing the test build before the fuzz build"
+    cargo clean --quiet
+fi
 
 # Every cargo-fuzz target for a bounded time (FUZZ_SECONDS each, 60 by default, one target
 # per core at a time; nightly toolchain, cargo-fuzz installed if missing).
@@ -42,10 +65,4 @@ elif [[ "${CI:-}" == "true" ]]; then
 else
     echo "test-all: NOTICE: no nightly toolchain: scripts/fuzz.sh did not run"
 fi
-
-# The Debian package, installed for real from the test build (needs root for dpkg).
-if [[ $(id -u) -eq 0 ]] && command -v dpkg >/dev/null; then
-    ./scripts/package-test.sh
-else
-    echo "test-all: NOTICE: not root (or no dpkg): scripts/package-test.sh, the Debian package test, did not run"
-fi
+disk_report "at the end"

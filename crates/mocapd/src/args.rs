@@ -438,6 +438,11 @@ pub struct ReportArgs {
     /// table; repeatable.
     #[arg(long = "extra-benchmark", value_name = "DIR")]
     pub extra_benchmarks: Vec<PathBuf>,
+    /// A folder of further models (say the forms trained side by side: absolute, residual,
+    /// gated, recurrent), each scored on every benchmark it fits in the section "Forms
+    /// compared".
+    #[arg(long, value_name = "DIR")]
+    pub compare: Option<PathBuf>,
     /// Seed of the 64/16/20 split of the seen trials: the `--split-seed` the training
     /// data was exported with (`mocapd dataset`).
     #[arg(long, value_name = "S", default_value_t = 0)]
@@ -574,6 +579,7 @@ impl From<&ReportArgs> for mocap_lab::report::ReportOptions {
             out: args.out.clone(),
             models: args.models.clone(),
             extra_benchmarks: args.extra_benchmarks.clone(),
+            compare: args.compare.clone(),
             split_seed: args.split_seed,
             max_trials: args.max_trials,
             dump: args.dump.clone(),

@@ -112,6 +112,7 @@ pub fn render(data: &ReportData, figures: &[Figure], img: &Path) -> String {
     let _ = writeln!(out, "\n{}", notes.render());
     out += &paper_table();
     out += &categories_section(data);
+    out += &compare_section(data);
 
     let _ = writeln!(out, "## MAE reduction against the baseline\n");
     out += &source(data, 0);
@@ -220,21 +221,10 @@ fn categories_section(data: &ReportData) -> String {
         let bench = &data.benches[b];
         for category in bench.bench.scored_categories() {
             let rmse = row.cells.clone().map(|(_, cell)| match cell {
-                Cell::Run(run) => {
-                    bench
-                        .pooled_category(run, category)
-                        .evaluation
-                        .report()
-                        .errors
-                        .overall
-                        .euler_rmse_deg
-                }
+                Cell::Run(run) => bench.category_rmse(run, category),
                 Cell::NotRun(_) => None,
             });
-            let versus = |m: Option<f64>| match (rmse[0], m) {
-                (Some(base), Some(m)) => format!("{} ({:+.2}°)", deg(Some(m)), m - base),
-                _ => deg(m),
-            };
+            let versus = |m: Option<f64>| versus_baseline(rmse[0], m);
             let _ = writeln!(
                 out,
                 "| {} | {} | {} | {} | {} | {} |",
@@ -260,6 +250,107 @@ fn categories_section(data: &ReportData) -> String {
             silent.join(", ")
         );
     }
+    out
+}
+
+/// An RMSE with its change against the baseline's on the same frames: `17.49° (-2.36°)`.
+fn versus_baseline(baseline: Option<f64>, rmse: Option<f64>) -> String {
+    match (baseline, rmse) {
+        (Some(base), Some(m)) => format!("{} ({:+.2}°)", deg(Some(m)), m - base),
+        _ => deg(rmse),
+    }
+}
+
+/// The `--compare` models (forms trained side by side) on every scored category of every
+/// benchmark they ran on, each beside the baseline on the same frames.
+fn compare_section(data: &ReportData) -> String {
+    let Some(catalog) = &data.compare_catalog else {
+        return String::new();
+    };
+    let mut out = String::from(
+        "## Forms compared
+
+",
+    );
+    let dir = catalog.dir.as_deref().unwrap_or(Path::new("?"));
+    let _ = writeln!(
+        out,
+        "The models of `{}`, each scored as the file is (its gate floors included) on the same test trials as the rows above; chosen and stopped on validation trials only, like the shipped models. RMSE over all joint angles, in brackets the change against the baseline on the same frames (negative is better).\n",
+        dir.display()
+    );
+    if data.compared.is_empty() {
+        out += "No readable model in the folder.\n\n";
+    } else {
+        out +=
+            "| model | estimator | form | joints answered | trained by |\n|---|---|---|---|---|\n";
+        for c in &data.compared {
+            let m = &c.model;
+            let _ = writeln!(
+                out,
+                "| `{}` | {} | {} | {} | `{}` |",
+                m.name(),
+                m.kind,
+                m.form,
+                m.joints_answered(),
+                m.command.replace('|', "\\|")
+            );
+        }
+        out.push('\n');
+        let _ = write!(out, "| garment | category | trials | baseline |");
+        for c in &data.compared {
+            let _ = write!(out, " `{}` |", c.model.name());
+        }
+        out += "\n|---|---|---|---|";
+        out += &"---|".repeat(data.compared.len());
+        out.push('\n');
+        for (b, bench) in data.benches.iter().enumerate() {
+            if !data
+                .compared
+                .iter()
+                .any(|c| matches!(c.runs[b], Cell::Run(_)))
+            {
+                continue;
+            }
+            for category in bench.bench.scored_categories() {
+                let base = bench.category_rmse(0, category);
+                let _ = write!(
+                    out,
+                    "| {} | {} | {} | {} |",
+                    bench.bench.label(),
+                    category.name(),
+                    bench.bench.category(category).count(),
+                    deg(base)
+                );
+                for c in &data.compared {
+                    let text = match &c.runs[b] {
+                        Cell::Run(run) => {
+                            versus_baseline(base, bench.category_rmse(*run, category))
+                        }
+                        Cell::NotRun(_) => "not run".into(),
+                    };
+                    let _ = write!(out, " {text} |");
+                }
+                out.push('\n');
+            }
+        }
+        out.push('\n');
+        for c in &data.compared {
+            for (b, cell) in c.runs.iter().enumerate() {
+                if let Cell::NotRun(reason) = cell {
+                    let _ = writeln!(
+                        out,
+                        "- `{}` not run on {}: {reason}",
+                        c.model.name(),
+                        data.benches[b].bench.label()
+                    );
+                }
+            }
+        }
+    }
+    for (path, reason) in &catalog.unreadable {
+        let _ = writeln!(out, "- Not a usable model: `{}`: {reason}", path.display());
+    }
+    out.push('\n');
     out
 }
 

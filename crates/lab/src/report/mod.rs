@@ -101,6 +101,10 @@ pub struct ReportOptions {
     /// Another benchmark folder (another garment preset or IMUs per segment) for the preset
     /// table; repeatable.
     pub extra_benchmarks: Vec<PathBuf>,
+    /// A folder of further models (say the forms trained side by side: absolute, residual,
+    /// gated, recurrent), each scored on every benchmark it fits in the section "Forms
+    /// compared".
+    pub compare: Option<PathBuf>,
     /// Seed of the 64/16/20 split of the seen trials: the `--split-seed` the training
     /// data was exported with (`mocapd dataset`).
     pub split_seed: u64,
@@ -126,6 +130,9 @@ impl ReportOptions {
         );
         for extra in &self.extra_benchmarks {
             line += &format!(" --extra-benchmark {}", extra.display());
+        }
+        if let Some(compare) = &self.compare {
+            line += &format!(" --compare {}", compare.display());
         }
         if let Some(max) = self.max_trials {
             line += &format!(" --max-trials {max}");

@@ -43,6 +43,9 @@ pub struct ModelFile {
     pub sha256: String,
     /// The gate floor of every joint (`mocap_infer::keys::GATE_FLOOR`; 1: the baseline's).
     pub gate_floors: Vec<f64>,
+    /// How its output makes the answer and what network makes it, from its metadata:
+    /// `gated residual · GRU (state 128)`, `absolute · MLP`, `displacement · MLP`.
+    pub form: String,
 }
 
 impl ModelFile {
@@ -173,11 +176,34 @@ fn read(path: &Path) -> Result<ModelFile, String> {
         manifest_hash: metadata.manifest_hash.clone(),
         command: metadata.command.clone(),
         gate_floors: metadata.gate_floors.clone(),
+        form: describe_form(&metadata),
         sha256: Sha256::digest(&bytes)
             .iter()
             .map(|b| format!("{b:02x}"))
             .collect(),
     })
+}
+
+/// The model's form (how its output makes the answer) and network, as [`ModelFile::form`].
+fn describe_form(metadata: &mocap_infer::ModelMetadata) -> String {
+    let io = &metadata.io;
+    let output = match metadata.output_kind {
+        OutputKind::Displacement => "displacement",
+        OutputKind::Joints if io.gate => "gated residual",
+        OutputKind::Joints if io.residual => "residual",
+        OutputKind::Joints => "absolute",
+    };
+    let network = if io.state_len > 0 {
+        format!("GRU (state {})", io.state_len)
+    } else {
+        "MLP".into()
+    };
+    let baseline = if io.baseline_input {
+        ", reads the baseline"
+    } else {
+        ""
+    };
+    format!("{output} · {network}{baseline}")
 }
 
 #[cfg(test)]
@@ -196,6 +222,7 @@ mod tests {
             command: String::new(),
             sha256: String::new(),
             gate_floors: vec![0.0; 12],
+            form: "absolute · MLP".into(),
         }
     }
 

@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 
 use mocap_infer::Split;
 
-use super::models::ModelCatalog;
+use super::models::{ModelCatalog, ModelFile};
 use super::moments::AbsErrorMoments;
 use super::score::{EstimatorRun, ScoreOptions, TrialScores, score_benchmark};
 use super::trials::{Benchmark, garment_label};
@@ -86,6 +86,16 @@ impl BenchResults {
         self.pooled_over(run, &indices)
     }
 
+    /// Run `run`'s RMSE over all joint angles of one category's trials, degrees.
+    pub fn category_rmse(&self, run: usize, category: crate::splits::Category) -> Option<f64> {
+        self.pooled_category(run, category)
+            .evaluation
+            .report()
+            .errors
+            .overall
+            .euler_rmse_deg
+    }
+
     /// The indices of one split's trials.
     pub fn indices(&self, split: Split) -> Vec<usize> {
         self.bench.split(split).map(|(i, _)| i).collect()
@@ -127,6 +137,15 @@ impl Row {
     }
 }
 
+/// A model of `--compare`, scored on every benchmark it fits beside the report's own.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Compared {
+    /// The model.
+    pub model: ModelFile,
+    /// Per benchmark, in the report's order: its run, or why it was not run.
+    pub runs: Vec<Cell>,
+}
+
 /// The trial and joint of Fig. 8, and why that trial.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProfileChoice {
@@ -162,6 +181,10 @@ pub struct ReportData {
     pub benches: Vec<BenchResults>,
     /// The models found.
     pub catalog: ModelCatalog,
+    /// The `--compare` folder's models, each with its run per benchmark (empty without it).
+    pub compared: Vec<Compared>,
+    /// The `--compare` folder, if one was given, with its unreadable files.
+    pub compare_catalog: Option<ModelCatalog>,
     /// The preset table; the first row is Table I's.
     pub rows: Vec<Row>,
     /// Fig. 8's trial, if the main benchmark has the joint and a trial.
@@ -235,15 +258,7 @@ pub fn evaluate(
             {
                 return Cell::NotRun(format!("{}: {error}", model.name()));
             }
-            let run = EstimatorRun {
-                kind,
-                model: Some(model.clone()),
-            };
-            let index = runs[b].iter().position(|r| *r == run).unwrap_or_else(|| {
-                runs[b].push(run);
-                runs[b].len() - 1
-            });
-            Cell::Run(index)
+            Cell::Run(add_run(&mut runs[b], kind, model))
         };
         let cells = EstimatorKind::ALL.map(|kind| (kind, cell(kind, &mut runs)));
         rows.push(Row {
@@ -254,6 +269,30 @@ pub fn evaluate(
             cells,
         });
     }
+    let compare_catalog = match &args.compare {
+        Some(dir) => {
+            // A folder that cannot be read is a bad flag, not an empty comparison.
+            std::fs::read_dir(dir).map_err(|source| ReportError::Io {
+                path: dir.clone(),
+                action: "read the --compare folder",
+                source,
+            })?;
+            Some(ModelCatalog::scan(dir))
+        }
+        None => None,
+    };
+    let compared = compare_catalog
+        .iter()
+        .flat_map(|catalog| &catalog.models)
+        .map(|model| Compared {
+            model: model.clone(),
+            runs: benches
+                .iter()
+                .zip(&mut runs)
+                .map(|(bench, runs)| compared_cell(model, bench, runs))
+                .collect(),
+        })
+        .collect();
     let profile = choose_profile(&benches[0]);
     let mut results = Vec::new();
     for (bench, runs) in benches.into_iter().zip(runs) {
@@ -293,10 +332,41 @@ pub fn evaluate(
         max_trials: args.max_trials,
         benches: results,
         catalog,
+        compared,
+        compare_catalog,
         rows,
         profile,
         speed_bins,
     })
+}
+
+/// The index of the run of `model` as `kind` among a benchmark's runs, added if new.
+fn add_run(runs: &mut Vec<EstimatorRun>, kind: EstimatorKind, model: &ModelFile) -> usize {
+    let run = EstimatorRun {
+        kind,
+        model: Some(model.clone()),
+    };
+    runs.iter().position(|r| *r == run).unwrap_or_else(|| {
+        runs.push(run);
+        runs.len() - 1
+    })
+}
+
+/// A compared model's run on one benchmark: run when its skeleton and IMUs per segment are
+/// the benchmark's and it loads for it (a model without IR reads a subset of the inputs).
+fn compared_cell(model: &ModelFile, bench: &Benchmark, runs: &mut Vec<EstimatorRun>) -> Cell {
+    if model.skeleton != bench.skeleton.name()
+        || model.imus_per_segment != usize::from(bench.imus_per_segment)
+    {
+        return Cell::NotRun(format!(
+            "trained for skeleton {} with {} IMU(s) per segment",
+            model.skeleton, model.imus_per_segment
+        ));
+    }
+    match mocap_service::models::load_estimator(model.kind, Some(&model.path), &bench.skeleton) {
+        Ok(_) => Cell::Run(add_run(runs, model.kind, model)),
+        Err(error) => Cell::NotRun(format!("{}: {error}", model.name())),
+    }
 }
 
 /// The rows: the main benchmark's garment with IR on, the standard rows, and IR on and off

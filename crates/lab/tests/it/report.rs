@@ -184,6 +184,7 @@ fn report_args(f: &Fixture, name: &str) -> ReportOptions {
         out: out.join("docs"),
         models: f.models.clone(),
         extra_benchmarks: vec![f.tight.clone()],
+        compare: None,
         split_seed: f.split_seed,
         max_trials: None,
         dump: Some(out.join("dump")),
@@ -382,4 +383,57 @@ fn without_models_the_learned_rows_are_not_run_and_the_numbers_do_not_depend_on_
     let again = read_json(two.figures_json.as_ref().unwrap());
     assert_eq!(figures["table1"], again["table1"]);
     assert_eq!(figures["fig7"], again["fig7"]);
+}
+
+/// The cells of the Markdown table row that starts with `prefix` in `section`.
+fn table_row<'a>(section: &'a str, prefix: &str) -> Vec<&'a str> {
+    let line = section
+        .lines()
+        .find(|l| l.starts_with(prefix))
+        .unwrap_or_else(|| panic!("no row {prefix:?} in\n{section}"));
+    line.trim_matches('|').split('|').map(str::trim).collect()
+}
+
+#[test]
+fn compared_models_score_as_the_same_file_does_in_the_estimator_rows() {
+    let f = fixture_set();
+    let mut args = report_args(f, "compare");
+    let compare = f.root.join("compare/models");
+    std::fs::create_dir_all(&compare).unwrap();
+    // The end-to-end model of the main rows, under another name, and a file that is no model.
+    std::fs::copy(fixture("zero_e2e.onnx"), compare.join("same_e2e.onnx")).unwrap();
+    std::fs::write(compare.join("junk.onnx"), b"junk").unwrap();
+    args.compare = Some(compare.clone());
+    args.dump = None;
+    let summary = run(&args, &AtomicBool::new(false)).unwrap();
+    let report = std::fs::read_to_string(&summary.report).unwrap();
+    assert!(report.contains(&format!("--compare {}", compare.display())));
+    let section = &report[report.find("## Forms compared").expect("the section")..];
+    let section = &section[..section[3..].find("\n## ").unwrap() + 3];
+    let listed = table_row(section, "| `same_e2e.onnx`");
+    assert_eq!(listed[1..3], ["e2e", "absolute · MLP"], "{section}");
+    assert!(section.contains("junk.onnx"), "unreadable files are listed");
+    // Every category of both garments: the compared file's figure and change are the
+    // end-to-end column's of the category table (the same file on the same frames).
+    let categories = &report[report.find("## By category").unwrap()..];
+    for (garment, category) in [
+        ("loose · 1 IMU", "test_subjects"),
+        ("tight · 1 IMU", "test_subjects"),
+    ] {
+        let ours = table_row(section, &format!("| {garment} | {category} |"));
+        let theirs = table_row(categories, &format!("| {garment} · IR on | {category} |"));
+        assert_eq!(ours[2..4], theirs[2..4], "trials and baseline");
+        assert_eq!(
+            ours[4], theirs[5],
+            "{garment} {category}: compared vs end-to-end"
+        );
+        assert!(ours[4].contains("° ("), "{ours:?}");
+    }
+
+    args.compare = Some(f.root.join("compare/no-such-folder"));
+    let error = run(&args, &AtomicBool::new(false)).unwrap_err().to_string();
+    assert!(
+        error.contains("--compare") && error.contains("no-such-folder"),
+        "{error}"
+    );
 }
