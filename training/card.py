@@ -47,6 +47,13 @@ def _meaning(kind: str, form: str) -> str:
 
 
 def _network(config: dict) -> str:
+    if config.get("architecture", "mlp") == "local":
+        return (
+            f"- joint-local: one MLP of {config['layers']} dense layers × {config['width']} units "
+            f"(ReLU, Xavier-normal init) shared by every joint, reading that joint's parent and "
+            f"child segment channels over the window, a one-hot of the joint"
+            + (" and the joint's baseline rotation" if config.get("baseline_input") else "")
+        )
     if config.get("architecture", "mlp") == "gru":
         return (
             f"- {config['layers']} stacked GRU cell(s) × {config['width']} units, a linear head; "
@@ -75,7 +82,7 @@ def write_model_card(path: str | Path, *, name: str, summary: dict) -> Path:
     kind = summary["output_kind"]
     config = summary["config"]
     form = config.get("form", "absolute")
-    architecture = "a GRU" if config.get("architecture", "mlp") == "gru" else "an MLP"
+    architecture = {"gru": "a GRU", "local": "a joint-local MLP"}.get(config.get("architecture", "mlp"), "an MLP")
     trials = summary["trials"]
     lines = [
         f"# {name}",

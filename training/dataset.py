@@ -210,6 +210,9 @@ class WindowedSplit:
     frame_trials: np.ndarray | None = None  # [F] index into `trial_ids` of each frame
     categories: list[str] = field(default_factory=list)  # per trial
     kind: str = ""  # the targets: displacement (hybrid) or joints (e2e)
+    channels: list[str] = field(default_factory=list)  # the selected channels' names
+    joint_names: list[str] = field(default_factory=list)  # the skeleton's joints, in order
+    skeleton: str = ""
 
     def __len__(self) -> int:
         return len(self.windows)
@@ -289,6 +292,9 @@ def load_split(
             valid=np.zeros(0, bool),
             frame_trials=np.zeros(0, np.int64),
             kind=kind,
+            channels=list(spec.channels),
+        joint_names=list(spec.document["joints"]),
+        skeleton=spec.skeleton,
         )
     frame_windows = np.concatenate(parts["windows"]).astype(np.int64)
     usable = np.concatenate(parts["usable"])
@@ -309,6 +315,9 @@ def load_split(
         categories=categories,
         frame_trials=owner,
         kind=kind,
+        channels=list(spec.channels),
+        joint_names=list(spec.document["joints"]),
+        skeleton=spec.skeleton,
     )
 
 

@@ -25,7 +25,17 @@ import torch
 from tqdm import tqdm
 
 from .dataset import WindowedSplit, channel_statistics
-from .model import ARCHITECTURES, FORMS, LOSSES, Network, NetworkShape, angle_metrics, answer, per_sample_loss
+from .model import (
+    ARCHITECTURES,
+    FORMS,
+    LOSSES,
+    Network,
+    NetworkShape,
+    angle_metrics,
+    answer,
+    local_indices,
+    per_sample_loss,
+)
 
 
 @dataclass
@@ -41,7 +51,7 @@ class FitConfig:
     input_noise: float = 0.0  # std of Gaussian noise added to training inputs, in channel stds
     seed: int = 0
     progress: bool = True  # tqdm bar per epoch and a line per epoch
-    architecture: str = "mlp"  # mlp | gru
+    architecture: str = "mlp"  # mlp | gru | local
     form: str = "absolute"  # absolute | residual | gated (end-to-end only)
     loss: str = "euler"  # euler (Eq. 4, wrapped) | geodesic
     shrinkage: float = 0.0  # λ of λ · mean correction angle (residual forms)
@@ -87,6 +97,11 @@ def build_network(train: WindowedSplit, config: FitConfig) -> Network:
         raise ValueError(f"form {config.form} is for end-to-end networks (--output e2e)")
     window = train.windows.shape[1]
     mean, std = channel_statistics(train)
+    local = None
+    if config.architecture == "local":
+        if not train.channels or not train.joint_names:
+            raise ValueError("the local architecture needs the split's channel and joint names")
+        local = local_indices(train.channels, window, train.joint_names, train.skeleton)
     shape = NetworkShape(
         architecture=config.architecture,
         inputs=train.frames.shape[1] * window,
@@ -96,8 +111,9 @@ def build_network(train: WindowedSplit, config: FitConfig) -> Network:
         width=config.width,
         form=config.form,
         baseline_input=config.baseline_input,
+        local_inputs=0 if local is None else local.shape[1],
     )
-    return Network(shape, np.tile(mean, window), np.tile(std, window), config.gate_bias)
+    return Network(shape, np.tile(mean, window), np.tile(std, window), config.gate_bias, local)
 
 
 def _needs_baseline(model: Network) -> bool:

@@ -22,6 +22,11 @@ Beyond the paper, all optional and recorded in the model's metadata:
 - **Recurrent architecture** (``architecture="gru"``): a causal GRU (an unrolled cell,
   exported as plain MatMul/Sigmoid/Tanh that tract runs) whose state the estimator carries
   from frame to frame; trained with truncated back-propagation through time.
+- **Joint-local architecture** (``architecture="local"``, end-to-end): one small MLP
+  shared by every joint reads only that joint's parent and child segments (their IMU, IR
+  and orientation channels over the window), the joint's baseline rotation with
+  ``baseline_input``, and a one-hot of the joint; it cannot learn a whole-body motion, only
+  how a garment's sensors on two neighbouring segments mislead the rotation chain.
 - **Rotation-aware loss** (``loss="geodesic"``): the geodesic angle between the answer and
   the true rotation instead of Eq. 4's wrapped Euler MAE.
 """
@@ -35,7 +40,43 @@ import numpy as np
 import torch
 from torch import nn
 
-ARCHITECTURES = ("mlp", "gru")
+ARCHITECTURES = ("mlp", "gru", "local")
+
+# Each joint's (parent, child) segments on the `default_13` skeleton, rooted at the head
+# (mocap_kinematics::Skeleton::default_13, docs/conventions.md), in the skeleton's joint order.
+JOINT_SEGMENTS = {
+    "default_13": {
+        "neck": ("head", "chest"),
+        "lower_back": ("chest", "pelvis"),
+        "left_shoulder": ("chest", "left_upper_arm"),
+        "left_elbow": ("left_upper_arm", "left_forearm"),
+        "left_wrist": ("left_forearm", "left_hand"),
+        "right_shoulder": ("chest", "right_upper_arm"),
+        "right_elbow": ("right_upper_arm", "right_forearm"),
+        "right_wrist": ("right_forearm", "right_hand"),
+        "left_hip": ("pelvis", "left_thigh"),
+        "left_knee": ("left_thigh", "left_shank"),
+        "right_hip": ("pelvis", "right_thigh"),
+        "right_knee": ("right_thigh", "right_shank"),
+    }
+}
+
+
+def local_indices(channels: list[str], window: int, joints: list[str], skeleton: str) -> np.ndarray:
+    """``[joints, window × local channels]`` indices into a flattened window (oldest frame
+    first, ``channels`` per frame): each joint's parent and child segment channels."""
+    if skeleton not in JOINT_SEGMENTS:
+        raise ValueError(f"the local architecture knows no joint segments of skeleton {skeleton!r}")
+    table = JOINT_SEGMENTS[skeleton]
+    rows = []
+    for joint in joints:
+        if joint not in table:
+            raise ValueError(f"joint {joint!r} is not a joint of skeleton {skeleton!r}")
+        picked = [c for c, name in enumerate(channels) if name.split(".", 1)[0] in table[joint]]
+        rows.append([t * len(channels) + c for t in range(window) for c in picked])
+    if len({len(r) for r in rows}) != 1 or not rows[0]:
+        raise ValueError("every joint's segments need the same, non-zero number of channels")
+    return np.asarray(rows, np.int64)
 FORMS = ("absolute", "residual", "gated")
 LOSSES = ("euler", "geodesic")
 
@@ -115,12 +156,15 @@ class NetworkShape:
     width: int = 128
     form: str = "absolute"  # absolute | residual | gated (e2e only)
     baseline_input: bool = False
+    local_inputs: int = 0  # local: inputs per joint (window × its segments' channels)
 
     def __post_init__(self):
         if self.architecture not in ARCHITECTURES:
             raise ValueError(f"architecture must be one of {ARCHITECTURES}, got {self.architecture!r}")
         if self.form not in FORMS:
             raise ValueError(f"form must be one of {FORMS}, got {self.form!r}")
+        if self.architecture == "local" and (self.local_inputs < 1 or self.outputs != 3 * self.joints):
+            raise ValueError("the local architecture answers 3 values per joint from its own inputs")
         if self.layers < 1 or self.width < 1:
             raise ValueError(f"need at least one layer of one unit, got {self.layers} x {self.width}")
 
@@ -143,6 +187,10 @@ class NetworkShape:
     def describe(self) -> str:
         return f"{self.architecture} {self.layers}x{self.width}"
 
+    @property
+    def stateless(self) -> bool:
+        return self.architecture != "gru"
+
 
 class Network(nn.Module):
     """The exported graph: per-channel standardisation of the raw features (statistics
@@ -150,13 +198,26 @@ class Network(nn.Module):
     wrong statistics), the optional baseline input, an MLP trunk or a stack of GRU cells,
     the main head and, gated, the gate head."""
 
-    def __init__(self, shape: NetworkShape, mean: np.ndarray, std: np.ndarray, gate_bias: float = 0.0):
+    def __init__(
+        self,
+        shape: NetworkShape,
+        mean: np.ndarray,
+        std: np.ndarray,
+        gate_bias: float = 0.0,
+        local: np.ndarray | None = None,
+    ):
         super().__init__()
         self.shape = shape
         self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
         self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32))
         size = shape.inputs + shape.baseline_len
-        if shape.architecture == "mlp":
+        if shape.architecture == "local":
+            if local is None or local.shape != (shape.joints, shape.local_inputs):
+                raise ValueError(f"the local architecture needs [{shape.joints}, {shape.local_inputs}] indices")
+            self.register_buffer("local", torch.as_tensor(local, dtype=torch.int64))
+            self.register_buffer("joint_code", torch.eye(shape.joints))
+            size = shape.local_inputs + (4 if shape.baseline_input else 0) + shape.joints
+        if shape.architecture in ("mlp", "local"):
             stack: list[nn.Module] = []
             for _ in range(shape.layers):
                 stack += [nn.Linear(size, shape.width), nn.ReLU()]
@@ -171,7 +232,8 @@ class Network(nn.Module):
             for _ in range(shape.layers):
                 self.cells.append(GruCell(size, shape.width))
                 size = shape.width
-        self.head = nn.Linear(shape.width, shape.outputs)
+        per_joint = shape.architecture == "local"
+        self.head = nn.Linear(shape.width, 3 if per_joint else shape.outputs)
         if shape.residual:
             # A zero correction: the untrained network is the baseline.
             nn.init.zeros_(self.head.weight)
@@ -179,7 +241,7 @@ class Network(nn.Module):
             nn.init.xavier_normal_(self.head.weight)
         nn.init.zeros_(self.head.bias)
         if shape.gated:
-            self.gate = nn.Linear(shape.width, shape.joints)
+            self.gate = nn.Linear(shape.width, 1 if per_joint else shape.joints)
             nn.init.zeros_(self.gate.weight)
             nn.init.constant_(self.gate.bias, gate_bias)
 
@@ -193,10 +255,23 @@ class Network(nn.Module):
         return self.head(hidden), (self.gate(hidden) if self.shape.gated else None)
 
     def forward(self, features: torch.Tensor, baseline: torch.Tensor | None = None):
-        """MLP: (main output, gate logits or None) for a batch of windows."""
-        if self.shape.architecture != "mlp":
+        """MLP or local: (main output, gate logits or None) for a batch of windows."""
+        if self.shape.architecture == "gru":
             raise TypeError("a recurrent network runs through step() or sequence()")
+        if self.shape.architecture == "local":
+            return self._local(features, baseline)
         return self._heads(self.trunk(self._input(features, baseline)))
+
+    def _local(self, features: torch.Tensor, baseline: torch.Tensor | None):
+        """Every joint through the shared trunk: ``[batch, joints, own inputs]`` → main
+        ``[batch, 3 × joints]`` (joint-major, as the other forms) and gate ``[batch, joints]``."""
+        x = (features - self.mean) / self.std
+        parts = [x[:, self.local]]
+        if self.shape.baseline_input:
+            parts.append(baseline.unflatten(-1, (-1, 4)))
+        parts.append(self.joint_code.expand(x.shape[0], -1, -1))
+        main, gate = self._heads(self.trunk(torch.cat(parts, dim=-1)))
+        return main.flatten(-2), (None if gate is None else gate.squeeze(-1))
 
     def step(self, features: torch.Tensor, baseline: torch.Tensor | None, state: torch.Tensor):
         """GRU, one frame: (main output, gate logits or None, next state); the state is

@@ -202,6 +202,25 @@ def test_the_cli_trains_and_exports_a_gated_network_whose_export_scores_as_train
     assert scored["mae_deg"] == pytest.approx(recorded["mae_deg"], abs=1e-3)
 
 
+def test_a_local_gated_network_exports_and_onnxruntime_runs_it_as_pytorch_does(small, tmp_path):
+    out = tmp_path / "local.onnx"
+    argv = ["--data", str(small), "--output", "e2e", "--out", str(out), "--layers", "2", "--width", "16",
+            "--window", "3", "--imus", "1", "--ir", "on", "--architecture", "local", "--form", "gated",
+            "--baseline-input", "--epochs", "2", "--quiet"]
+    assert train_main(argv) == 0
+    metadata = export.read_metadata(out)
+    assert metadata[export.KEY_ARCHITECTURE] == "local 2x16"
+    assert metadata[export.KEY_OUTPUT_KIND] == "joint_residual"
+    assert "joint-local" in out.with_suffix(".md").read_text()
+    spec = FeatureSpec.from_json(metadata[export.KEY_SPEC_JSON])
+    val = load_split(Dataset.open(small), "validation", spec, "e2e")
+    session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    residual, gate = session.run(None, {"features": val.inputs(), "baseline": val.baselines()})
+    answer = model.answer(torch.from_numpy(residual), torch.from_numpy(gate), torch.from_numpy(val.baselines()), "gated")
+    recorded = json.loads(metadata[export.KEY_VALIDATION])["validation"]
+    assert model.angle_metrics(answer.numpy(), val.outputs())["mae_deg"] == pytest.approx(recorded["mae_deg"], abs=1e-3)
+
+
 def test_a_residual_form_for_the_hybrid_is_a_one_line_error(small, tmp_path, capsys):
     out = tmp_path / "x.onnx"
     argv = ["--data", str(small), "--output", "hybrid", "--out", str(out), "--form", "gated"]

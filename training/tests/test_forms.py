@@ -59,6 +59,8 @@ def test_the_rotation_algebra_composes_on_the_right_and_exp_is_exact_at_zero():
     ("mlp", "gated", True, -2.0),
     ("gru", "residual", False, 0.0),
     ("gru", "gated", True, 3.0),
+    ("local", "residual", False, 0.0),
+    ("local", "gated", True, -1.0),
 ])
 def test_an_untrained_residual_network_is_the_baseline(corrected, architecture, form, baseline_input, gate_bias):
     """Never worse by construction: before training, the answer is the baseline's."""
@@ -176,3 +178,35 @@ def test_a_marked_start_restarts_the_state_inside_a_sequence(gru):
         carried, _, _ = model.sequence(x, None)
     np.testing.assert_allclose(joined[0, a1 - a0 :].numpy(), alone[0].numpy(), rtol=0, atol=1e-6)
     assert not np.allclose(carried[0, a1 - a0 :].numpy(), alone[0].numpy(), atol=1e-4)
+
+
+def test_a_local_network_answers_each_joint_from_its_own_two_segments_only(corrected):
+    """The joint-local architecture's premise: a joint's answer moves with its parent's and
+    child's channels and with nothing else; the same trunk serves every joint."""
+    train, val = splits(corrected, window=2)
+    model = build_network(train, FitConfig(layers=2, width=16, architecture="local", form="absolute"))
+    torch.manual_seed(3)
+    x = torch.from_numpy(val.inputs(np.arange(8)))
+    base, _ = model(x)
+    channels = len(train.channels)
+    hand = [c for c, name in enumerate(train.channels) if name.startswith("left_hand.")]
+    assert hand, train.channels
+    moved = x.clone()
+    for t in range(2):
+        moved[:, [t * channels + c for c in hand]] += 5.0 * torch.randn(8, len(hand))
+    after, _ = model(moved)
+    changed = (after - base).abs().unflatten(-1, (-1, 3)).amax(dim=(0, 2))
+    joints = train.joint_names
+    assert changed[joints.index("left_wrist")] > 1e-3
+    others = [j for j, name in enumerate(joints) if name != "left_wrist"]
+    assert torch.all(changed[others] == 0), dict(zip(joints, changed.tolist()))
+    # One trunk for all joints: its size does not grow with the joints.
+    first = model.trunk[0].in_features
+    assert first == 2 * 2 * (channels // 13) + len(joints)
+
+
+def test_the_local_architecture_refuses_an_unknown_skeleton(corrected):
+    train, _ = splits(corrected, window=1)
+    train.skeleton = "other_7"
+    with pytest.raises(ValueError, match="other_7"):
+        build_network(train, FitConfig(layers=1, width=4, architecture="local", form="gated"))
