@@ -212,6 +212,7 @@ class WindowedSplit:
     kind: str = ""  # the targets: displacement (hybrid) or joints (e2e)
     channels: list[str] = field(default_factory=list)  # the selected channels' names
     joint_names: list[str] = field(default_factory=list)  # the skeleton's joints, in order
+    output_names: list[str] = field(default_factory=list)  # the targets' names, in order
     skeleton: str = ""
 
     def __len__(self) -> int:
@@ -294,6 +295,7 @@ def load_split(
             kind=kind,
             channels=list(spec.channels),
         joint_names=list(spec.document["joints"]),
+        output_names=list(spec.outputs(kind)),
         skeleton=spec.skeleton,
         )
     frame_windows = np.concatenate(parts["windows"]).astype(np.int64)
@@ -317,6 +319,7 @@ def load_split(
         kind=kind,
         channels=list(spec.channels),
         joint_names=list(spec.document["joints"]),
+        output_names=list(spec.outputs(kind)),
         skeleton=spec.skeleton,
     )
 

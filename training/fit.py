@@ -33,7 +33,7 @@ from .model import (
     NetworkShape,
     angle_metrics,
     answer,
-    local_indices,
+    local_layout,
     per_sample_loss,
 )
 
@@ -101,7 +101,8 @@ def build_network(train: WindowedSplit, config: FitConfig) -> Network:
     if config.architecture == "local":
         if not train.channels or not train.joint_names:
             raise ValueError("the local architecture needs the split's channel and joint names")
-        local = local_indices(train.channels, window, train.joint_names, train.skeleton)
+        local = local_layout(train.channels, window, train.joint_names, train.skeleton, train.kind,
+                             train.output_names)
     shape = NetworkShape(
         architecture=config.architecture,
         inputs=train.frames.shape[1] * window,
@@ -111,7 +112,8 @@ def build_network(train: WindowedSplit, config: FitConfig) -> Network:
         width=config.width,
         form=config.form,
         baseline_input=config.baseline_input,
-        local_inputs=0 if local is None else local.shape[1],
+        local_inputs=0 if local is None else local.indices.shape[1],
+        local_units=0 if local is None else len(local.indices),
     )
     return Network(shape, np.tile(mean, window), np.tile(std, window), config.gate_bias, local)
 

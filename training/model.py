@@ -22,11 +22,12 @@ Beyond the paper, all optional and recorded in the model's metadata:
 - **Recurrent architecture** (``architecture="gru"``): a causal GRU (an unrolled cell,
   exported as plain MatMul/Sigmoid/Tanh that tract runs) whose state the estimator carries
   from frame to frame; trained with truncated back-propagation through time.
-- **Joint-local architecture** (``architecture="local"``, end-to-end): one small MLP
-  shared by every joint reads only that joint's parent and child segments (their IMU, IR
-  and orientation channels over the window), the joint's baseline rotation with
-  ``baseline_input``, and a one-hot of the joint; it cannot learn a whole-body motion, only
-  how a garment's sensors on two neighbouring segments mislead the rotation chain.
+- **Local architecture** (``architecture="local"``): one small MLP shared by every unit
+  — each joint of an end-to-end network, each segment of a hybrid one — reads only that
+  unit's two segments (a joint's parent and child; a segment and its parent), their IMU,
+  IR and orientation channels over the window, with ``baseline_input`` the baseline
+  rotation of its joint, and a one-hot of the unit; it cannot learn a whole-body motion,
+  only how a garment's sensors on two neighbouring segments mislead the rotation chain.
 - **Rotation-aware loss** (``loss="geodesic"``): the geodesic angle between the answer and
   the true rotation instead of Eq. 4's wrapped Euler MAE.
 """
@@ -41,6 +42,8 @@ import torch
 from torch import nn
 
 ARCHITECTURES = ("mlp", "gru", "local")
+FORMS = ("absolute", "residual", "gated")
+LOSSES = ("euler", "geodesic")
 
 # Each joint's (parent, child) segments on the `default_13` skeleton, rooted at the head
 # (mocap_kinematics::Skeleton::default_13, docs/conventions.md), in the skeleton's joint order.
@@ -62,23 +65,58 @@ JOINT_SEGMENTS = {
 }
 
 
-def local_indices(channels: list[str], window: int, joints: list[str], skeleton: str) -> np.ndarray:
-    """``[joints, window × local channels]`` indices into a flattened window (oldest frame
-    first, ``channels`` per frame): each joint's parent and child segment channels."""
+@dataclass(frozen=True)
+class LocalLayout:
+    """Where each unit of a local network reads and what it answers: the joints of an
+    end-to-end network, the segments of a hybrid one."""
+
+    indices: np.ndarray  # [units, window × unit channels] into a flattened window
+    baseline_joints: np.ndarray  # [units] the joint whose baseline rotation a unit reads
+    outputs_per_unit: int  # 3 per joint, or 3 per IMU of the segment
+
+
+def local_layout(channels: list[str], window: int, joints: list[str], skeleton: str, kind: str,
+                 outputs: list[str] | None = None) -> LocalLayout:
+    """The units of a local network over a flattened window (oldest frame first,
+    ``channels`` per frame). End-to-end (``kind="joints"``): one unit per joint, reading its
+    parent's and child's segments. Hybrid (``"displacement"``): one unit per segment,
+    reading it and its parent (the root head: the chest) and answering its IMUs'
+    displacements, which ``outputs`` must list segment by segment."""
     if skeleton not in JOINT_SEGMENTS:
         raise ValueError(f"the local architecture knows no joint segments of skeleton {skeleton!r}")
     table = JOINT_SEGMENTS[skeleton]
-    rows = []
     for joint in joints:
         if joint not in table:
             raise ValueError(f"joint {joint!r} is not a joint of skeleton {skeleton!r}")
-        picked = [c for c, name in enumerate(channels) if name.split(".", 1)[0] in table[joint]]
+    if kind == "joints":
+        units = [(table[j], j) for j in joints]
+        per_unit = 3
+    elif kind == "displacement":
+        # Each segment with the joint above it (the head, the root, with the neck below it).
+        above = {child: (parent, joint) for joint, (parent, child) in table.items()}
+        root = next(iter(table.values()))[0]
+        segments = [root] + [child for _, child in (table[j] for j in joints)]
+        units = [((s, above[s][0]) if s in above else (s, table[joints[0]][1]),
+                  above[s][1] if s in above else joints[0]) for s in segments]
+        if outputs is None or len(outputs) % len(segments):
+            raise ValueError("a local hybrid needs its displacement outputs, a whole number per segment")
+        per_unit = len(outputs) // len(segments)
+        owners = [name.split(".", 1)[0] for name in outputs]
+        if owners != [s for s in segments for _ in range(per_unit)]:
+            raise ValueError("the displacement outputs are not laid out segment by segment")
+    else:
+        raise ValueError(f"the local architecture answers joints or displacements, not {kind!r}")
+    rows = []
+    for pair, _ in units:
+        picked = [c for c, name in enumerate(channels) if name.split(".", 1)[0] in pair]
         rows.append([t * len(channels) + c for t in range(window) for c in picked])
     if len({len(r) for r in rows}) != 1 or not rows[0]:
-        raise ValueError("every joint's segments need the same, non-zero number of channels")
-    return np.asarray(rows, np.int64)
-FORMS = ("absolute", "residual", "gated")
-LOSSES = ("euler", "geodesic")
+        raise ValueError("every unit's segments need the same, non-zero number of channels")
+    return LocalLayout(
+        indices=np.asarray(rows, np.int64),
+        baseline_joints=np.asarray([joints.index(j) for _, j in units], np.int64),
+        outputs_per_unit=per_unit,
+    )
 
 
 class Mlp(nn.Module):
@@ -156,15 +194,20 @@ class NetworkShape:
     width: int = 128
     form: str = "absolute"  # absolute | residual | gated (e2e only)
     baseline_input: bool = False
-    local_inputs: int = 0  # local: inputs per joint (window × its segments' channels)
+    local_inputs: int = 0  # local: inputs per unit (window × its segments' channels)
+    local_units: int = 0  # local: joints (end-to-end) or segments (hybrid)
 
     def __post_init__(self):
         if self.architecture not in ARCHITECTURES:
             raise ValueError(f"architecture must be one of {ARCHITECTURES}, got {self.architecture!r}")
         if self.form not in FORMS:
             raise ValueError(f"form must be one of {FORMS}, got {self.form!r}")
-        if self.architecture == "local" and (self.local_inputs < 1 or self.outputs != 3 * self.joints):
-            raise ValueError("the local architecture answers 3 values per joint from its own inputs")
+        if self.architecture == "local" and (
+            self.local_inputs < 1 or self.local_units < 1 or self.outputs % self.local_units
+        ):
+            raise ValueError("the local architecture answers the same number of values per unit")
+        if self.architecture == "local" and self.gated and self.local_units != self.joints:
+            raise ValueError("a gated local network has one unit per joint")
         if self.layers < 1 or self.width < 1:
             raise ValueError(f"need at least one layer of one unit, got {self.layers} x {self.width}")
 
@@ -204,7 +247,7 @@ class Network(nn.Module):
         mean: np.ndarray,
         std: np.ndarray,
         gate_bias: float = 0.0,
-        local: np.ndarray | None = None,
+        local: LocalLayout | None = None,
     ):
         super().__init__()
         self.shape = shape
@@ -212,11 +255,12 @@ class Network(nn.Module):
         self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32))
         size = shape.inputs + shape.baseline_len
         if shape.architecture == "local":
-            if local is None or local.shape != (shape.joints, shape.local_inputs):
-                raise ValueError(f"the local architecture needs [{shape.joints}, {shape.local_inputs}] indices")
-            self.register_buffer("local", torch.as_tensor(local, dtype=torch.int64))
-            self.register_buffer("joint_code", torch.eye(shape.joints))
-            size = shape.local_inputs + (4 if shape.baseline_input else 0) + shape.joints
+            if local is None or local.indices.shape != (shape.local_units, shape.local_inputs):
+                raise ValueError(f"the local architecture needs [{shape.local_units}, {shape.local_inputs}] indices")
+            self.register_buffer("local", torch.as_tensor(local.indices, dtype=torch.int64))
+            self.register_buffer("local_joints", torch.as_tensor(local.baseline_joints, dtype=torch.int64))
+            self.register_buffer("unit_code", torch.eye(shape.local_units))
+            size = shape.local_inputs + (4 if shape.baseline_input else 0) + shape.local_units
         if shape.architecture in ("mlp", "local"):
             stack: list[nn.Module] = []
             for _ in range(shape.layers):
@@ -232,8 +276,8 @@ class Network(nn.Module):
             for _ in range(shape.layers):
                 self.cells.append(GruCell(size, shape.width))
                 size = shape.width
-        per_joint = shape.architecture == "local"
-        self.head = nn.Linear(shape.width, 3 if per_joint else shape.outputs)
+        per_unit = shape.architecture == "local"
+        self.head = nn.Linear(shape.width, shape.outputs // shape.local_units if per_unit else shape.outputs)
         if shape.residual:
             # A zero correction: the untrained network is the baseline.
             nn.init.zeros_(self.head.weight)
@@ -241,7 +285,7 @@ class Network(nn.Module):
             nn.init.xavier_normal_(self.head.weight)
         nn.init.zeros_(self.head.bias)
         if shape.gated:
-            self.gate = nn.Linear(shape.width, 1 if per_joint else shape.joints)
+            self.gate = nn.Linear(shape.width, 1 if per_unit else shape.joints)
             nn.init.zeros_(self.gate.weight)
             nn.init.constant_(self.gate.bias, gate_bias)
 
@@ -263,13 +307,14 @@ class Network(nn.Module):
         return self._heads(self.trunk(self._input(features, baseline)))
 
     def _local(self, features: torch.Tensor, baseline: torch.Tensor | None):
-        """Every joint through the shared trunk: ``[batch, joints, own inputs]`` → main
-        ``[batch, 3 × joints]`` (joint-major, as the other forms) and gate ``[batch, joints]``."""
+        """Every unit through the shared trunk: ``[batch, units, own inputs]`` → main
+        ``[batch, units × outputs per unit]`` (unit-major, the spec's order) and gate
+        ``[batch, joints]``."""
         x = (features - self.mean) / self.std
         parts = [x[:, self.local]]
         if self.shape.baseline_input:
-            parts.append(baseline.unflatten(-1, (-1, 4)))
-        parts.append(self.joint_code.expand(x.shape[0], -1, -1))
+            parts.append(baseline.unflatten(-1, (-1, 4))[:, self.local_joints])
+        parts.append(self.unit_code.expand(x.shape[0], -1, -1))
         main, gate = self._heads(self.trunk(torch.cat(parts, dim=-1)))
         return main.flatten(-2), (None if gate is None else gate.squeeze(-1))
 

@@ -221,6 +221,37 @@ def test_a_local_gated_network_exports_and_onnxruntime_runs_it_as_pytorch_does(s
     assert model.angle_metrics(answer.numpy(), val.outputs())["mae_deg"] == pytest.approx(recorded["mae_deg"], abs=1e-3)
 
 
+def test_a_local_hybrid_answers_each_imu_from_its_segment_and_the_one_above(small, tmp_path):
+    """The hybrid's local units are segments: a segment's displacement moves with its own
+    and its parent's channels only, and the export runs in onnxruntime as in PyTorch."""
+    out = tmp_path / "local_hybrid.onnx"
+    argv = ["--data", str(small), "--output", "hybrid", "--out", str(out), "--layers", "1", "--width", "8",
+            "--window", "2", "--imus", "1", "--ir", "on", "--architecture", "local", "--baseline-input",
+            "--epochs", "1", "--quiet"]
+    assert train_main(argv) == 0
+    metadata = export.read_metadata(out)
+    assert metadata[export.KEY_OUTPUT_KIND] == "displacement"
+    assert metadata[export.KEY_BASELINE_INPUT] == "q_parent_child_wxyz"
+    spec = FeatureSpec.from_json(metadata[export.KEY_SPEC_JSON])
+    val = load_split(Dataset.open(small), "validation", spec, "hybrid")
+    session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    x, b = val.inputs(), val.baselines()
+    (ours,) = session.run(None, {"features": x, "baseline": b})
+    moved = x.copy()
+    channels = len(spec.channels)
+    for t in range(2):
+        for c, name in enumerate(spec.channels):
+            if name.startswith("left_forearm."):
+                moved[:, t * channels + c] += 3.0
+    (after,) = session.run(None, {"features": moved, "baseline": b})
+    changed = np.abs(after - ours).reshape(len(x), 13, 3).max(axis=(0, 2))
+    segments = spec.document["segments"]
+    # The forearm's own unit and its child's (the hand reads the forearm as its parent).
+    assert {segments[i] for i in np.flatnonzero(changed > 0)} == {"left_forearm", "left_hand"}
+    recorded = json.loads(metadata[export.KEY_VALIDATION])["validation"]
+    assert model.angle_metrics(ours, val.outputs())["mae_deg"] == pytest.approx(recorded["mae_deg"], abs=1e-3)
+
+
 def test_a_residual_form_for_the_hybrid_is_a_one_line_error(small, tmp_path, capsys):
     out = tmp_path / "x.onnx"
     argv = ["--data", str(small), "--output", "hybrid", "--out", str(out), "--form", "gated"]
