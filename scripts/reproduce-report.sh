@@ -34,52 +34,91 @@ done
 rm -rf "$WORK/ds_mixed"
 "$MOCAPD" dataset "$WORK/loose" "$WORK/tight" "$WORK/extreme" --out "$WORK/ds_mixed"
 
-# The shipped end-to-end model: a gated residual on the baseline (q = q_baseline ·
-# exp(σ(c)·r), a closed gate is the rotation chain), the paper's 4 × 128 network and 7-frame
-# window; input noise and weight decay chosen on the validation trials (validation MAE
-# 9.90° against 9.94° without them; the baseline's is 12.09°). Training only opens the
-# train and validation splits.
-train() { # KIND DATASET NAME ARGS...
-    local kind=$1 data=$2 name=$3
-    shift 3
-    [ -f "models/$name.onnx" ] && return
-    mkdir -p "$(dirname "models/$name")"
-    echo "training models/$name.onnx (progress: $WORK/train_${name//\//_}.log)"
-    OMP_NUM_THREADS=1 "$PY" -m training.train --data "$WORK/$data" --output "$kind" \
-        --out "models/$name.onnx" "$@" > "$WORK/train_${name//\//_}.log" 2>&1
-    grep -E "^validation" "$WORK/train_${name//\//_}.log" | sed "s|^|$name |"
+# The forms, trained side by side on the same training set with the same budget and
+# validation rule (input noise and weight decay as chosen on validation for generation 2;
+# early stopping on validation MAE): the section "Forms compared" of the report scores them
+# all. Training only opens the train and validation splits.
+COMPARE="$WORK/compare"
+mkdir -p "$COMPARE"
+variant() { # KIND NAME ARGS...
+    local kind=$1 name=$2
+    shift 2
+    [ -f "$COMPARE/$name.onnx" ] && return
+    echo "training $COMPARE/$name.onnx (progress: $WORK/train_$name.log)"
+    OMP_NUM_THREADS=1 "$PY" -m training.train --data "$WORK/ds_mixed" --output "$kind" \
+        --out "$COMPARE/$name.onnx" --epochs 12 --patience 3 --input-noise 0.3 --weight-decay 1e-3 \
+        "$@" > "$WORK/train_$name.log" 2>&1
+    grep -E "^validation" "$WORK/train_$name.log" | sed "s|^|$name |"
 }
-train e2e ds_mixed e2e_default_13 --form gated --epochs 12 --patience 3 --input-noise 0.3 --weight-decay 1e-3
+variant e2e e2e_absolute --form absolute
+variant e2e e2e_residual --form residual
+variant e2e e2e_gated --form gated
+variant e2e e2e_gated_gru --form gated --architecture gru --window 1 --layers 2
+variant e2e e2e_local_gated --form gated --architecture local --baseline-input
+variant hybrid hybrid_mlp
+variant hybrid hybrid_local --architecture local --baseline-input
 # Gate floors, per joint, chosen on the validation trials only (mocap_lab::gate_floor: a
 # joint keeps the network only where it is at or below the rotation chain on every garment
-# the file serves and every motion source). The same network ships once for any garment
-# and once per garment, with that garment's floors. Rerunning gives the same floors: the
-# sweep replaces the old ones.
-floors() { # MODEL PRESET...
-    local model=$1
-    shift
+# the file serves and every motion source; a model without a gate: per joint the network or
+# the baseline). Rerunning gives the same floors: the sweep replaces the old ones.
+mkdir -p "$WORK/floors"
+floors() { # MODEL OUT PRESET...: the sweep into $WORK/floors/<OUT's name>.{md,json}
+    local model=$1 out=$2 report
+    shift 2
+    report="$WORK/floors/$(basename "${out%.onnx}")"
     local benchmarks=()
     for preset in "$@"; do benchmarks+=(--benchmark "$WORK/$preset"); done
-    "$MOCAPD" gate-floor --model "models/$model.onnx" --out "models/$model.onnx" "${benchmarks[@]}" \
-        > "$WORK/floors_$model.md"
-    tail -1 "$WORK/floors_$model.md"
+    "$MOCAPD" gate-floor --model "$model" --out "$out" --json "$report.json" "${benchmarks[@]}" \
+        > "$report.md"
+    tail -1 "$report.md"
 }
-for preset in loose tight extreme; do
-    [ -f "models/e2e_default_13_$preset.onnx" ] || cp models/e2e_default_13.onnx "models/e2e_default_13_$preset.onnx"
-    floors "e2e_default_13_$preset" "$preset"
+for name in e2e_absolute e2e_residual e2e_gated e2e_gated_gru e2e_local_gated hybrid_mlp hybrid_local; do
+    floors "$COMPARE/$name.onnx" "$COMPARE/$name.onnx" loose tight extreme
 done
-floors e2e_default_13 loose tight extreme
-# The hybrid: its output is already a correction (a zero displacement is the baseline).
-train hybrid ds_mixed hybrid_default_13 --epochs 12 --patience 3 --input-noise 0.3 --weight-decay 1e-3
-# The models without a gate (generation 1): per joint, the network or the baseline.
-[ -f models/hybrid_default_13_loose.onnx ] || cp models/hybrid_default_13.onnx models/hybrid_default_13_loose.onnx
-floors hybrid_default_13 loose tight extreme
-floors hybrid_default_13_loose loose
-floors hybrid_default_13_tight tight
-floors hybrid_default_13_extreme extreme
-floors e2e_default_13_noir loose tight extreme
-floors hybrid_default_13_noir loose tight extreme
-"$MOCAPD" report --benchmark "$WORK/loose" --out docs --models models \
+# The shipped form of each estimator: the one whose RMSE, relative to the baseline's, is
+# lowest on the validation trials (mean over the garments and motion sources, with the
+# floors for all three garments; a tie, as trained). No test trial is read for it.
+best() { # KIND: the variant of that estimator with the lowest mean validation ratio
+    "$PY" - "$WORK/floors" "$1" <<'PYTHON'
+import json, pathlib, sys
+folder, kind = pathlib.Path(sys.argv[1]), sys.argv[2]
+def ratio(scores, sets):
+    values = [s["rmse_deg"] / v["baseline"]["rmse_deg"] for s, v in zip(scores, sets)]
+    return sum(values) / len(values)
+def key(path):
+    # With its floors; ties (every joint the baseline's) broken by the network as trained.
+    choice = json.loads(path.read_text())
+    trained = next(r["scores"] for r in choice["rows"] if r["floor"] == 0)
+    return ratio(choice["chosen"], choice["sets"]), ratio(trained, choice["sets"])
+names = ("absolute", "residual", "gated", "gated_gru", "local_gated", "mlp", "local")
+paths = [folder / f"{kind}_{n}.json" for n in names]
+scores = {p.stem: key(p) for p in paths if p.exists()}
+for name, (floored, trained) in sorted(scores.items(), key=lambda item: item[1]):
+    print(f"{name}: validation RMSE / baseline {floored:.3f} with floors, {trained:.3f} as trained", file=sys.stderr)
+print(min(scores, key=scores.get))
+PYTHON
+}
+ship() { # KIND VARIANT: models/KIND_default_13.onnx (any garment) and one per garment
+    local kind=$1 variant=$2 name
+    echo "shipping $variant as models/${kind}_default_13*.onnx (chosen on validation)"
+    for preset in "" _loose _tight _extreme; do
+        name="${kind}_default_13$preset"
+        if [ -z "$preset" ]; then
+            cp "$COMPARE/$variant.onnx" "models/$name.onnx"
+            cp "$WORK/floors/$variant.md" "$WORK/floors/$name.md"
+        else
+            floors "$COMPARE/$variant.onnx" "models/$name.onnx" "${preset#_}"
+        fi
+        { cat "$COMPARE/$variant.md"; echo; echo "## Gate floors (chosen after training, on validation trials only)"
+          echo; cat "$WORK/floors/$name.md"; } > "models/$name.md"
+    done
+}
+[ -f models/e2e_default_13.onnx ] || ship e2e "$(best e2e)"
+[ -f models/hybrid_default_13.onnx ] || ship hybrid "$(best hybrid)"
+# The generation-1 models without a generation-3 successor (IR off, the paper's input).
+floors models/e2e_default_13_noir.onnx models/e2e_default_13_noir.onnx loose tight extreme
+floors models/hybrid_default_13_noir.onnx models/hybrid_default_13_noir.onnx loose tight extreme
+"$MOCAPD" report --benchmark "$WORK/loose" --out docs --models models --compare "$COMPARE" \
     --extra-benchmark "$WORK/tight" --extra-benchmark "$WORK/extreme" \
     --extra-benchmark "$WORK/loose2imu"
 echo "docs/report.md regenerated"

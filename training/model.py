@@ -310,13 +310,19 @@ class Network(nn.Module):
         """Every unit through the shared trunk: ``[batch, units, own inputs]`` → main
         ``[batch, units × outputs per unit]`` (unit-major, the spec's order) and gate
         ``[batch, joints]``."""
+        # Laid out for the exported graph: one Gather with a flat index, and the trunk as
+        # plain 2-D products over (batch × units) rows, which tract runs on its matrix
+        # kernels (a 2-D-indexed GatherND and batched 3-D products ran ~5× slower).
+        units, own = self.local.shape
         x = (features - self.mean) / self.std
-        parts = [x[:, self.local]]
+        parts = [torch.index_select(x, 1, self.local.flatten()).reshape(-1, units, own)]
         if self.shape.baseline_input:
-            parts.append(baseline.unflatten(-1, (-1, 4))[:, self.local_joints])
+            parts.append(torch.index_select(baseline.reshape(-1, self.shape.joints, 4), 1, self.local_joints))
         parts.append(self.unit_code.expand(x.shape[0], -1, -1))
-        main, gate = self._heads(self.trunk(torch.cat(parts, dim=-1)))
-        return main.flatten(-2), (None if gate is None else gate.squeeze(-1))
+        rows = torch.cat(parts, dim=-1).reshape(-1, self.trunk[0].in_features)
+        main, gate = self._heads(self.trunk(rows))
+        main = main.reshape(-1, units * main.shape[-1])
+        return main, (None if gate is None else gate.reshape(-1, units))
 
     def step(self, features: torch.Tensor, baseline: torch.Tensor | None, state: torch.Tensor):
         """GRU, one frame: (main output, gate logits or None, next state); the state is
