@@ -4,9 +4,10 @@
 #
 #   ./scripts/reproduce-report.sh [WORK_DIR]      # WORK_DIR default: bench-data/ (~9 GB)
 #
-# About 2 h on 2 cores (simulation ~6 min per benchmark of 690 trials, ~5 min to export
-# the training set, ~30 min per model, the report a quarter of an hour). Finished trials and models are kept, so an interrupted run picks
-# up where it stopped; delete a model to retrain it. Seeds are fixed: the same commands
+# About 3 h on 2 cores (simulation ~2 min per benchmark of 690 trials, ~2 min to export
+# the training set, 10-30 min per form of seven, two at a time if you run them by hand,
+# gate floors ~40 min, the report ~3 min). Finished trials and models are kept, so an
+# interrupted run picks up where it stopped; delete a model to retrain it. Seeds are fixed: the same commands
 # give the same benchmarks, datasets and split; training is seeded (seed 0) and
 # deterministic on one machine.
 set -euo pipefail
@@ -115,9 +116,11 @@ ship() { # KIND VARIANT: models/KIND_default_13.onnx (any garment) and one per g
 }
 [ -f models/e2e_default_13.onnx ] || ship e2e "$(best e2e)"
 [ -f models/hybrid_default_13.onnx ] || ship hybrid "$(best hybrid)"
-# The generation-1 models without a generation-3 successor (IR off, the paper's input).
+# The generation-1 models without a generation-3 successor (IR off, 2 IMUs per segment).
 floors models/e2e_default_13_noir.onnx models/e2e_default_13_noir.onnx loose tight extreme
 floors models/hybrid_default_13_noir.onnx models/hybrid_default_13_noir.onnx loose tight extreme
+floors models/e2e_default_13_2imu.onnx models/e2e_default_13_2imu.onnx loose2imu
+floors models/hybrid_default_13_2imu.onnx models/hybrid_default_13_2imu.onnx loose2imu
 "$MOCAPD" report --benchmark "$WORK/loose" --out docs --models models --compare "$COMPARE" \
     --extra-benchmark "$WORK/tight" --extra-benchmark "$WORK/extreme" \
     --extra-benchmark "$WORK/loose2imu"

@@ -193,8 +193,14 @@ fn describe_form(metadata: &mocap_infer::ModelMetadata) -> String {
         OutputKind::Joints if io.residual => "residual",
         OutputKind::Joints => "absolute",
     };
+    let local = metadata
+        .properties
+        .get(mocap_infer::keys::ARCHITECTURE)
+        .is_some_and(|a| a.starts_with("local"));
     let network = if io.state_len > 0 {
         format!("GRU (state {})", io.state_len)
+    } else if local {
+        "local MLP (one per joint or segment, shared)".into()
     } else {
         "MLP".into()
     };
