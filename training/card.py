@@ -49,10 +49,11 @@ def _meaning(kind: str, form: str) -> str:
 def _network(config: dict) -> str:
     if config.get("architecture", "mlp") == "local":
         return (
-            f"- joint-local: one MLP of {config['layers']} dense layers × {config['width']} units "
-            f"(ReLU, Xavier-normal init) shared by every joint, reading that joint's parent and "
-            f"child segment channels over the window, a one-hot of the joint"
-            + (" and the joint's baseline rotation" if config.get("baseline_input") else "")
+            f"- local: one MLP of {config['layers']} dense layers × {config['width']} units "
+            f"(ReLU, Xavier-normal init) shared by every unit (each joint of an end-to-end "
+            f"network, each segment of a hybrid), reading the unit's two segments' channels over "
+            f"the window (a joint's parent and child; a segment and its parent), a one-hot of the unit"
+            + (" and the baseline rotation of its joint" if config.get("baseline_input") else "")
         )
     if config.get("architecture", "mlp") == "gru":
         return (
@@ -82,7 +83,7 @@ def write_model_card(path: str | Path, *, name: str, summary: dict) -> Path:
     kind = summary["output_kind"]
     config = summary["config"]
     form = config.get("form", "absolute")
-    architecture = {"gru": "a GRU", "local": "a joint-local MLP"}.get(config.get("architecture", "mlp"), "an MLP")
+    architecture = {"gru": "a GRU", "local": "a local MLP"}.get(config.get("architecture", "mlp"), "an MLP")
     trials = summary["trials"]
     lines = [
         f"# {name}",

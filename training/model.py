@@ -72,7 +72,6 @@ class LocalLayout:
 
     indices: np.ndarray  # [units, window × unit channels] into a flattened window
     baseline_joints: np.ndarray  # [units] the joint whose baseline rotation a unit reads
-    outputs_per_unit: int  # 3 per joint, or 3 per IMU of the segment
 
 
 def local_layout(channels: list[str], window: int, joints: list[str], skeleton: str, kind: str,
@@ -90,14 +89,14 @@ def local_layout(channels: list[str], window: int, joints: list[str], skeleton: 
             raise ValueError(f"joint {joint!r} is not a joint of skeleton {skeleton!r}")
     if kind == "joints":
         units = [(table[j], j) for j in joints]
-        per_unit = 3
     elif kind == "displacement":
-        # Each segment with the joint above it (the head, the root, with the neck below it).
+        # Each segment with its parent and the joint between them; the root (the head) has
+        # no parent and pairs with the child of the first joint (the chest, the neck).
+        root, first_child = table[joints[0]]
         above = {child: (parent, joint) for joint, (parent, child) in table.items()}
-        root = next(iter(table.values()))[0]
-        segments = [root] + [child for _, child in (table[j] for j in joints)]
-        units = [((s, above[s][0]) if s in above else (s, table[joints[0]][1]),
-                  above[s][1] if s in above else joints[0]) for s in segments]
+        above[root] = (first_child, joints[0])
+        segments = [root] + [table[j][1] for j in joints]
+        units = [((s, above[s][0]), above[s][1]) for s in segments]
         if outputs is None or len(outputs) % len(segments):
             raise ValueError("a local hybrid needs its displacement outputs, a whole number per segment")
         per_unit = len(outputs) // len(segments)
@@ -115,7 +114,6 @@ def local_layout(channels: list[str], window: int, joints: list[str], skeleton: 
     return LocalLayout(
         indices=np.asarray(rows, np.int64),
         baseline_joints=np.asarray([joints.index(j) for _, j in units], np.int64),
-        outputs_per_unit=per_unit,
     )
 
 
@@ -229,10 +227,6 @@ class NetworkShape:
 
     def describe(self) -> str:
         return f"{self.architecture} {self.layers}x{self.width}"
-
-    @property
-    def stateless(self) -> bool:
-        return self.architecture != "gru"
 
 
 class Network(nn.Module):

@@ -99,7 +99,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--input-noise", type=float, default=0.0, help="Gaussian noise on training inputs, in channel standard deviations (default 0)")
     parser.add_argument("--seed", type=int, default=0, help="seed for initialisation and shuffling (default 0)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar or epoch lines")
-    parser.add_argument("--architecture", choices=ARCHITECTURES, default="mlp", help="mlp (one window per answer), gru (streams a state) or local (one MLP shared by the joints, each reading its own two segments; end-to-end); default mlp")
+    parser.add_argument("--architecture", choices=ARCHITECTURES, default="mlp", help="mlp (one window per answer), gru (streams a state) or local (one MLP shared by the joints or segments, each reading its own two segments); default mlp")
     parser.add_argument("--form", choices=FORMS, default="absolute", help="end-to-end: absolute joint rotations (the paper), a residual on the baseline, or a gated residual (default absolute)")
     parser.add_argument("--loss", choices=LOSSES, default="euler", help="wrapped Euler MAE (Eq. 4) or geodesic angle (default euler)")
     parser.add_argument("--shrinkage", type=float, default=0.0, help="residual forms: λ of λ · mean correction angle added to the loss (default 0)")

@@ -173,6 +173,27 @@ def test_a_gated_gru_exports_as_one_step_that_onnxruntime_runs_as_pytorch_does(s
     assert metadata[export.KEY_WINDOW] == "2"
 
 
+def assert_export_scores_as_recorded(out, data, output: str, form: str):
+    """onnxruntime on the exported graph, its answer made as the estimator makes it (composed
+    with the baseline for the residual forms), scores the validation split as training
+    recorded in the metadata."""
+    metadata = export.read_metadata(out)
+    spec = FeatureSpec.from_json(metadata[export.KEY_SPEC_JSON])
+    val = load_split(Dataset.open(data), "validation", spec, output)
+    session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    feeds = {"features": val.inputs()}
+    if metadata.get(export.KEY_BASELINE_INPUT):
+        feeds["baseline"] = val.baselines()
+    outputs = [torch.from_numpy(o) for o in session.run(None, feeds)]
+    gate = outputs[1] if form == "gated" else None
+    baseline = torch.from_numpy(val.baselines()) if form != "absolute" else None
+    answer = model.answer(outputs[0], gate, baseline, form)
+    recorded = json.loads(metadata[export.KEY_VALIDATION])["validation"]
+    scored = model.angle_metrics(answer.numpy(), val.outputs())
+    assert scored["samples"] == recorded["samples"] == len(val)
+    assert scored["mae_deg"] == pytest.approx(recorded["mae_deg"], abs=1e-3)
+
+
 def test_the_cli_trains_and_exports_a_gated_network_whose_export_scores_as_trained(small, tmp_path, capsys):
     out = tmp_path / "gated.onnx"
     argv = ["--data", str(small), "--output", "e2e", "--out", str(out), "--layers", "1", "--width", "16",
@@ -191,15 +212,7 @@ def test_the_cli_trains_and_exports_a_gated_network_whose_export_scores_as_train
 
     # The exported graph, composed with the baseline as the estimator composes it,
     # scores what training recorded in the metadata.
-    spec = FeatureSpec.from_json(metadata[export.KEY_SPEC_JSON])
-    val = load_split(Dataset.open(small), "validation", spec, "e2e")
-    session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
-    residual, gate = session.run(None, {"features": val.inputs(), "baseline": val.baselines()})
-    answer = model.answer(torch.from_numpy(residual), torch.from_numpy(gate), torch.from_numpy(val.baselines()), "gated")
-    recorded = json.loads(metadata[export.KEY_VALIDATION])["validation"]
-    scored = model.angle_metrics(answer.numpy(), val.outputs())
-    assert scored["samples"] == recorded["samples"] == len(val)
-    assert scored["mae_deg"] == pytest.approx(recorded["mae_deg"], abs=1e-3)
+    assert_export_scores_as_recorded(out, small, "e2e", "gated")
 
 
 def test_a_local_gated_network_exports_and_onnxruntime_runs_it_as_pytorch_does(small, tmp_path):
@@ -211,14 +224,8 @@ def test_a_local_gated_network_exports_and_onnxruntime_runs_it_as_pytorch_does(s
     metadata = export.read_metadata(out)
     assert metadata[export.KEY_ARCHITECTURE] == "local 2x16"
     assert metadata[export.KEY_OUTPUT_KIND] == "joint_residual"
-    assert "joint-local" in out.with_suffix(".md").read_text()
-    spec = FeatureSpec.from_json(metadata[export.KEY_SPEC_JSON])
-    val = load_split(Dataset.open(small), "validation", spec, "e2e")
-    session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
-    residual, gate = session.run(None, {"features": val.inputs(), "baseline": val.baselines()})
-    answer = model.answer(torch.from_numpy(residual), torch.from_numpy(gate), torch.from_numpy(val.baselines()), "gated")
-    recorded = json.loads(metadata[export.KEY_VALIDATION])["validation"]
-    assert model.angle_metrics(answer.numpy(), val.outputs())["mae_deg"] == pytest.approx(recorded["mae_deg"], abs=1e-3)
+    assert "- local: one MLP of 2 dense layers × 16 units" in out.with_suffix(".md").read_text()
+    assert_export_scores_as_recorded(out, small, "e2e", "gated")
 
 
 def test_a_local_hybrid_answers_each_imu_from_its_segment_and_the_one_above(small, tmp_path):
@@ -248,8 +255,7 @@ def test_a_local_hybrid_answers_each_imu_from_its_segment_and_the_one_above(smal
     segments = spec.document["segments"]
     # The forearm's own unit and its child's (the hand reads the forearm as its parent).
     assert {segments[i] for i in np.flatnonzero(changed > 0)} == {"left_forearm", "left_hand"}
-    recorded = json.loads(metadata[export.KEY_VALIDATION])["validation"]
-    assert model.angle_metrics(ours, val.outputs())["mae_deg"] == pytest.approx(recorded["mae_deg"], abs=1e-3)
+    assert_export_scores_as_recorded(out, small, "hybrid", "absolute")
 
 
 def test_a_residual_form_for_the_hybrid_is_a_one_line_error(small, tmp_path, capsys):

@@ -267,11 +267,7 @@ fn compare_section(data: &ReportData) -> String {
     let Some(catalog) = &data.compare_catalog else {
         return String::new();
     };
-    let mut out = String::from(
-        "## Forms compared
-
-",
-    );
+    let mut out = String::from("## Forms compared\n\n");
     let dir = catalog.dir.as_deref().unwrap_or(Path::new("?"));
     let _ = writeln!(
         out,
