@@ -2,6 +2,9 @@
 //! (1001 → 4 × 128 → 36 joints / 39 displacements, `tests/fixtures/paper_*.onnx`):
 //! feature assembly (readings → frame → window), inference alone, and both together.
 //!
+//! `batched/*`: the shipped models (`models/*_default_13.onnx`) run one frame per call and
+//! a batch of frames per call, as replay runs them (throughput in frames).
+//!
 //! `cargo bench -p mocap-infer --bench infer`. Compare with onnxruntime on the same
 //! files: `.venv/bin/python -m training.bench_onnxruntime`.
 
@@ -9,7 +12,7 @@ use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use mocap_infer::{ContextWindow, FeatureSpec, ImuReading, OnnxModel, OutputKind};
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -65,6 +68,36 @@ fn benches(c: &mut Criterion) {
         });
         report_p99(name, &spec, &mut model, &mut window, &mut imus, &ir);
     }
+    batched(c);
+}
+
+/// The shipped models, one frame per run against a batch per run.
+fn batched(c: &mut Criterion) {
+    let mut group = c.benchmark_group("batched");
+    for file in ["e2e_default_13.onnx", "hybrid_default_13_loose.onnx"] {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../models")
+            .join(file);
+        let bytes = std::fs::read(&path).unwrap();
+        let metadata = OnnxModel::metadata_from_bytes(&bytes).unwrap();
+        let (spec, kind) = (metadata.spec, metadata.output_kind);
+        let joints = spec.skeleton().joints().len();
+        for batch in [1, 16, 64] {
+            let mut model = OnnxModel::from_bytes_batched(&bytes, &spec, kind, batch).unwrap();
+            let features: Vec<f32> = (0..batch * spec.input_len())
+                .map(|i| (i as f32 * 0.37).sin())
+                .collect();
+            let baseline: Vec<f32> = (0..batch * joints)
+                .flat_map(|_| [1.0, 0.0, 0.0, 0.0])
+                .collect();
+            let baseline = metadata.io.baseline_input.then_some(&baseline[..]);
+            group.throughput(Throughput::Elements(batch as u64));
+            group.bench_function(format!("{file}/{batch}"), |b| {
+                b.iter(|| black_box(model.run_with(&features, baseline).unwrap().values[0]))
+            });
+        }
+    }
+    group.finish();
 }
 
 /// criterion reports means and medians; the per-frame budget is about the tail.

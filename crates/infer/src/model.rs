@@ -336,11 +336,12 @@ impl ModelMetadata {
     }
 }
 
-/// A network exported by `training/`, ready to run one frame at a time.
+/// A network exported by `training/`, ready to run one frame at a time, or a fixed batch of
+/// frames at a time ([`OnnxModel::from_bytes_batched`], for replay).
 ///
 /// Construction reads the model's `metadata_props`, checks them against the running
-/// [`FeatureSpec`] and output kind, fixes every input to batch 1 (`features`
-/// `[1, window × channels]`, and `baseline` `[1, joints × 4]` and `state`
+/// [`FeatureSpec`] and output kind, fixes every input to the batch (`features`
+/// `[batch, window × channels]`, and `baseline` `[batch, joints × 4]` and `state`
 /// `[1, state_len]` where [`ModelIo`] says the graph has them), and lets tract optimise
 /// the graph for those shapes. Each run reuses one tract state, one tensor per input and
 /// one buffer per output.
@@ -352,6 +353,8 @@ impl ModelMetadata {
 pub struct OnnxModel {
     metadata: ModelMetadata,
     input_len: usize,
+    /// Frames per run.
+    batch: usize,
     state: TypedSimpleState,
     /// One per graph input, in graph order; shared with tract during a run (so no op may
     /// write into them) and exclusive again after, when they are refilled in place.
@@ -400,9 +403,30 @@ impl OnnxModel {
         running: &FeatureSpec,
         output_kind: OutputKind,
     ) -> Result<Self, ModelError> {
+        Self::from_bytes_batched(bytes, running, output_kind, 1)
+    }
+
+    /// As [`OnnxModel::from_bytes`], planned for `batch` frames per run: every run then
+    /// takes `batch` windows (and baselines) one after the other and returns `batch`
+    /// answers in the same order. Each frame's answer is the one a batch-1 model gives it
+    /// bit for bit where tract runs the same kernels for both shapes (the replay tests check
+    /// it on every shipped model). Only for a stateless model: a recurrent one carries its
+    /// state from one frame to the next.
+    pub fn from_bytes_batched(
+        bytes: &[u8],
+        running: &FeatureSpec,
+        output_kind: OutputKind,
+        batch: usize,
+    ) -> Result<Self, ModelError> {
         let (mut model, metadata) = parse(bytes)?;
         metadata.check(running, output_kind)?;
         let io = metadata.io;
+        if batch == 0 || (batch > 1 && io.state_len > 0) {
+            return Err(ModelError::Graph(format!(
+                "a batch of {batch} frames per run: a model runs at least one, and a \
+                 recurrent one exactly one"
+            )));
+        }
         let input_len = running.input_len();
         let joints = running.skeleton().joints().len();
         let output_len = running.outputs(output_kind).len();
@@ -426,10 +450,11 @@ impl OnnxModel {
                 }
                 _ => return Err(ModelError::Graph(format!("unexpected input {name:?}"))),
             };
+            let rows = if role == Input::State { 1 } else { batch };
             model = model
-                .with_input_fact(index, f32::fact([1, len]).into())
+                .with_input_fact(index, f32::fact([rows, len]).into())
                 .map_err(tract("set the input shapes of"))?;
-            inputs.push((role, Arc::new(input_tensor(len)?)));
+            inputs.push((role, Arc::new(input_tensor(rows, len)?)));
         }
         for (role, needed, name) in [
             (Input::Baseline, io.baseline_input, names::BASELINE),
@@ -456,8 +481,8 @@ impl OnnxModel {
             slots[slot] = Some(index);
         }
         let expected = [
-            ("output", Some(output_len)),
-            (names::GATE, io.gate.then_some(joints)),
+            ("output", Some(batch * output_len)),
+            (names::GATE, io.gate.then_some(batch * joints)),
             (
                 names::STATE_NEXT,
                 (io.state_len > 0).then_some(io.state_len),
@@ -490,11 +515,12 @@ impl OnnxModel {
         Ok(Self {
             metadata,
             input_len,
+            batch,
             state,
             inputs,
             slots,
-            output: vec![0.0; output_len],
-            gate: vec![0.0; if io.gate { joints } else { 0 }],
+            output: vec![0.0; batch * output_len],
+            gate: vec![0.0; if io.gate { batch * joints } else { 0 }],
             recurrent: vec![0.0; io.state_len],
         })
     }
@@ -531,16 +557,22 @@ impl OnnxModel {
         Ok(self.run_with(input, None)?.values)
     }
 
-    /// Runs one frame: the window, and the baseline's joint rotations (`joints × 4`
-    /// values, `[w, x, y, z]` with w ≥ 0) when the model reads them. A recurrent model
-    /// reads the state the last run left and keeps the one this run returns; a state
-    /// that comes back non-finite is cleared and the run is an error.
+    /// Frames per run (1 unless built by [`OnnxModel::from_bytes_batched`]).
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+
+    /// Runs one frame (or one batch of them, each input the frames' values one after the
+    /// other): the window, and the baseline's joint rotations (`joints × 4` values,
+    /// `[w, x, y, z]` with w ≥ 0) when the model reads them. A recurrent model reads the
+    /// state the last run left and keeps the one this run returns; a state that comes back
+    /// non-finite is cleared and the run is an error.
     pub fn run_with(
         &mut self,
         features: &[f32],
         baseline: Option<&[f32]>,
     ) -> Result<ModelOutputs<'_>, ModelError> {
-        check_len("model input", features.len(), self.input_len)?;
+        check_len("model input", features.len(), self.batch * self.input_len)?;
         for (role, tensor) in &mut self.inputs {
             let (values, what) = match role {
                 Input::Features => (features, "model input"),
@@ -603,7 +635,10 @@ fn fill(tensor: &mut Arc<Tensor>, values: &[f32], what: &'static str) -> Result<
     check_len(what, values.len(), len)?;
     if Arc::strong_count(tensor) != 1 {
         // tract kept a reference (not the case in 0.23): start a fresh buffer.
-        *tensor = Arc::new(input_tensor(len)?);
+        *tensor = Arc::new(
+            Tensor::zero::<f32>(tensor.shape())
+                .map_err(|e| tract_error("allocate the input of", e))?,
+        );
     }
     let exclusive = Arc::get_mut(tensor).ok_or_else(|| ModelError::Tract {
         stage: "reuse the input of",
@@ -618,8 +653,8 @@ fn fill(tensor: &mut Arc<Tensor>, values: &[f32], what: &'static str) -> Result<
         .map_err(|e| tract_error("fill the input of", e))
 }
 
-fn input_tensor(len: usize) -> Result<Tensor, ModelError> {
-    Tensor::zero::<f32>(&[1, len]).map_err(|e| tract_error("allocate the input of", e))
+fn input_tensor(rows: usize, len: usize) -> Result<Tensor, ModelError> {
+    Tensor::zero::<f32>(&[rows, len]).map_err(|e| tract_error("allocate the input of", e))
 }
 
 fn parse(bytes: &[u8]) -> Result<(InferenceModel, ModelMetadata), ModelError> {
@@ -710,6 +745,90 @@ mod tests {
             answers.push((out.values.to_vec(), out.gate.unwrap().to_vec()));
         }
         assert_eq!(answers[0], answers[1]);
+    }
+
+    /// Every stateless model the project ships or tests with, and its output kind.
+    fn stateless_models() -> Vec<(String, Vec<u8>, OutputKind)> {
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+        let mut files = Vec::new();
+        for folder in ["models", "models/paper", "crates/infer/tests/fixtures"] {
+            for entry in std::fs::read_dir(format!("{root}/{folder}")).unwrap() {
+                let path = entry.unwrap().path();
+                if path.extension().is_some_and(|e| e == "onnx") {
+                    files.push(path);
+                }
+            }
+        }
+        files.sort();
+        files
+            .into_iter()
+            .filter_map(|path| {
+                let bytes = std::fs::read(&path).unwrap();
+                let metadata = OnnxModel::metadata_from_bytes(&bytes).unwrap();
+                (metadata.io.state_len == 0).then(|| {
+                    let name = path.file_name().unwrap().to_string_lossy().into_owned();
+                    (name, bytes, metadata.output_kind)
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_batch_of_frames_answers_each_frame_bit_for_bit_as_one_frame_at_a_time() {
+        const BATCH: usize = 19;
+        let models = stateless_models();
+        assert!(models.len() >= 10, "{} models", models.len());
+        for (name, bytes, kind) in models {
+            let spec = OnnxModel::metadata_from_bytes(&bytes).unwrap().spec;
+            let joints = spec.skeleton().joints().len();
+            let len = spec.input_len();
+            // Different frames, so a mixed-up order would show.
+            let features: Vec<f32> = (0..BATCH * len)
+                .map(|i| (i as f32 * 0.37).sin() * 2.0)
+                .collect();
+            let baseline: Vec<f32> = (0..BATCH * joints)
+                .flat_map(|i| {
+                    let a = (i as f32 * 0.11).sin() * 0.5;
+                    [a.cos(), a.sin(), 0.0, 0.0]
+                })
+                .collect();
+            let reads_baseline = OnnxModel::metadata_from_bytes(&bytes)
+                .unwrap()
+                .io
+                .baseline_input;
+            let mut one = OnnxModel::from_bytes(&bytes, &spec, kind).unwrap();
+            let mut many = OnnxModel::from_bytes_batched(&bytes, &spec, kind, BATCH).unwrap();
+            assert_eq!(many.batch(), BATCH);
+            let batched = many
+                .run_with(&features, reads_baseline.then_some(&baseline[..]))
+                .unwrap();
+            let (values, gate) = (batched.values.to_vec(), batched.gate.map(<[f32]>::to_vec));
+            let outputs = values.len() / BATCH;
+            for frame in 0..BATCH {
+                let single = one
+                    .run_with(
+                        &features[frame * len..(frame + 1) * len],
+                        reads_baseline
+                            .then(|| &baseline[frame * 4 * joints..(frame + 1) * 4 * joints]),
+                    )
+                    .unwrap();
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(single.values),
+                    bits(&values[frame * outputs..(frame + 1) * outputs]),
+                    "{name}, frame {frame}"
+                );
+                if let (Some(single), Some(gate)) = (single.gate, &gate) {
+                    assert_eq!(
+                        bits(single),
+                        bits(&gate[frame * joints..(frame + 1) * joints]),
+                        "{name}, gate of frame {frame}"
+                    );
+                }
+            }
+            // A batch of the wrong size is refused, not read short.
+            assert!(many.run_with(&features[..len], Some(&baseline)).is_err());
+        }
     }
 
     #[test]

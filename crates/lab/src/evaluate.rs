@@ -18,7 +18,7 @@ use nalgebra::UnitQuaternion;
 use serde_json::{Value, json};
 
 use mocap_pipeline::JointFrame;
-use mocap_pipeline::{FrameOutput, Pipeline};
+use mocap_pipeline::{FrameOutput, Pipeline, REPLAY_BATCH};
 
 /// The ground truth of one frame that evaluation and dataset labels need: the joint
 /// rotations `q_parent_child` (joint order) at hub time `time_ns`.
@@ -91,6 +91,8 @@ pub fn replay_with_truth<E>(
     let mut pending: VecDeque<FrameOutput> = VecDeque::new();
     let mut emitted = Vec::new();
     let mut last_receive = None;
+    // A stateless network answers a batch of frames per run, each as it would alone.
+    pipeline.batch_estimates(REPLAY_BATCH);
     let mut release = |pending: &mut VecDeque<FrameOutput>,
                        truth: &mut BTreeMap<u64, JointTruth>,
                        latest_truth: Option<u64>,
@@ -128,8 +130,9 @@ pub fn replay_with_truth<E>(
     }
     if let Some(last) = last_receive {
         pipeline.poll(last, &mut emitted);
-        pending.extend(emitted.drain(..));
     }
+    pipeline.flush(&mut emitted);
+    pending.extend(emitted.drain(..));
     release(&mut pending, &mut truth, latest_truth, true);
     Ok(ReplayEnd::Complete)
 }

@@ -142,6 +142,22 @@ impl Hub {
         }
     }
 
+    /// Frames each garment's pipeline has built so far (held ones included), by garment.
+    pub fn frames_built(&self) -> impl Iterator<Item = (u16, u64)> + '_ {
+        self.garments
+            .iter()
+            .map(|(&id, pipeline)| (id, pipeline.counters().frames))
+    }
+
+    /// Hands out every frame a garment's pipeline still holds for a batch
+    /// ([`Pipeline::batch_estimates`], [`Pipeline::flush`]).
+    pub fn flush(&mut self, out: &mut Vec<(u16, FrameOutput)>) {
+        for (&garment_id, pipeline) in &mut self.garments {
+            pipeline.flush(&mut self.scratch);
+            out.extend(self.scratch.drain(..).map(|frame| (garment_id, frame)));
+        }
+    }
+
     /// What the hub itself counted.
     pub fn counters(&self) -> &HubCounters {
         &self.counters

@@ -49,7 +49,8 @@ mod settings;
 
 pub use calibrate::AutoCalibrationSettings;
 pub use estimator::{
-    Baseline, EndToEnd, Estimator, EstimatorKind, Hybrid, LearnedError, ModelBytes, learned,
+    Baseline, BatchedEstimator, EndToEnd, Estimator, EstimatorKind, Hybrid, LearnedError,
+    ModelBytes, learned,
 };
 pub use frame::{
     EstimatorInput, FRAME_RATE_HZ, JointEstimate, RawChannels, SensorSnapshot,
@@ -57,7 +58,7 @@ pub use frame::{
 };
 pub use hub::{GarmentFactory, Hub, HubCounters};
 pub use output::{JointAngle, JointFrame};
-pub use pipeline::{Counters, FrameOutput, Pipeline, PipelineError, Request};
+pub use pipeline::{Counters, FrameOutput, Pipeline, PipelineError, REPLAY_BATCH, Request};
 pub use settings::{
     EstimatorRecord, PipelineSettings, PipelineSettingsRecord, SettingsRecordError,
 };

@@ -28,6 +28,11 @@ use crate::output::{JointAngle, JointFrame};
 use crate::sensor::{Rejected, SensorTrack};
 use crate::settings::PipelineSettings;
 
+/// Frames per network run when replay and evaluation batch a stateless learned estimator
+/// ([`Pipeline::batch_estimates`]): past 16 a batched run gains little more per frame
+/// (`cargo bench -p mocap-infer --bench infer -- batched`).
+pub const REPLAY_BATCH: usize = 32;
+
 /// Why a pipeline could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
@@ -154,6 +159,10 @@ pub struct Pipeline {
     released: Vec<Batch>,
     estimates: Vec<JointEstimate>,
     joint_names: Vec<String>,
+    /// Frames per batched estimator run (1: every frame answered as it is built).
+    batch: usize,
+    /// Built frames waiting for the batch, in order; `true`: its joints are the batch's.
+    held: Vec<(FrameOutput, bool)>,
 }
 
 impl Pipeline {
@@ -230,7 +239,48 @@ impl Pipeline {
             counters,
             released: Vec::new(),
             skeleton,
+            batch: 1,
+            held: Vec::new(),
         })
+    }
+
+    /// Replay and evaluation: let the estimator answer up to `frames` frames per network
+    /// run ([`Estimator::batch_frames`]; a stateless network only). Frames then come out in
+    /// batches, each frame exactly as it would one at a time; [`Pipeline::flush`] hands out
+    /// the last ones. Returns the frames per run granted (1: unbatched). Call it before the
+    /// first datagram; the live service never does (a held frame waits).
+    pub fn batch_estimates(&mut self, frames: usize) -> usize {
+        self.batch = self.estimator.batch_frames(frames);
+        self.batch
+    }
+
+    /// Hands out every frame still held for a batch ([`Pipeline::batch_estimates`]).
+    pub fn flush(&mut self, out: &mut Vec<FrameOutput>) {
+        if self.held.is_empty() {
+            return;
+        }
+        let names = &self.joint_names;
+        let mut awaiting = self.held.iter_mut().filter(|(_, a)| *a).map(|(f, _)| f);
+        if let Some(batched) = self.estimator.as_batched() {
+            batched.release(&mut |estimates| {
+                if let Some(frame) = awaiting.next() {
+                    frame.joints.joints = joint_angles(names, estimates);
+                }
+            });
+        }
+        out.extend(self.held.drain(..).map(|(frame, _)| frame));
+    }
+
+    /// A built frame out, or held for its batch.
+    fn emit(&mut self, frame: FrameOutput, awaiting: bool, out: &mut Vec<FrameOutput>) {
+        if self.batch <= 1 || (self.held.is_empty() && !awaiting) {
+            out.push(frame);
+            return;
+        }
+        self.held.push((frame, awaiting));
+        if self.held.len() >= self.batch {
+            self.flush(out);
+        }
     }
 
     /// The skeleton.
@@ -369,7 +419,8 @@ impl Pipeline {
             }
             // Reorder timeouts are judged at the due time, so replays agree with live runs.
             self.expire_all(due);
-            out.push(self.build_frame(frame, due));
+            let (built, awaiting) = self.build_frame(frame, due);
+            self.emit(built, awaiting, out);
             self.next_frame = Some(frame + 1);
         }
     }
@@ -487,7 +538,8 @@ impl Pipeline {
         Ok(reset.apply_to(calibration))
     }
 
-    fn build_frame(&mut self, frame: u64, due_ns: u64) -> FrameOutput {
+    /// Frame `frame`, and whether its joints wait for the estimator's batch.
+    fn build_frame(&mut self, frame: u64, due_ns: u64) -> (FrameOutput, bool) {
         let t = i128::from(frame_time_ns(frame));
         let timeout = (self.settings.sensor_timeout_ms * 1e6) as i128;
         let hold = (self.settings.hold_ms * 1e6) as i128;
@@ -517,6 +569,7 @@ impl Pipeline {
             new_calibration = Some(calibration);
         }
         self.counters.calibration_windows_rejected = self.auto.rejected_windows();
+        let mut awaiting = false;
         let joints = match &self.calibration {
             Some(calibration) => {
                 let input = EstimatorInput {
@@ -524,12 +577,16 @@ impl Pipeline {
                     calibration,
                     sensors: &sensors,
                 };
-                self.estimator.estimate(&input, &mut self.estimates);
-                self.joint_names
-                    .iter()
-                    .zip(&self.estimates)
-                    .map(|(name, e)| JointAngle::new(name, e.q_parent_child, e.fallback))
-                    .collect()
+                if self.batch > 1
+                    && let Some(batched) = self.estimator.as_batched()
+                {
+                    batched.hold(&input);
+                    awaiting = true;
+                    Vec::new()
+                } else {
+                    self.estimator.estimate(&input, &mut self.estimates);
+                    joint_angles(&self.joint_names, &self.estimates)
+                }
             }
             None => {
                 self.counters.frames_uncalibrated += 1;
@@ -540,7 +597,7 @@ impl Pipeline {
             }
         };
         self.counters.frames += 1;
-        FrameOutput {
+        let built = FrameOutput {
             joints: JointFrame {
                 frame,
                 time_ns: t as u64,
@@ -552,6 +609,16 @@ impl Pipeline {
             sensors,
             new_calibration,
             due_ns,
-        }
+        };
+        (built, awaiting)
     }
+}
+
+/// One frame's joint records from the estimator's estimates.
+fn joint_angles(names: &[String], estimates: &[JointEstimate]) -> Vec<JointAngle> {
+    names
+        .iter()
+        .zip(estimates)
+        .map(|(name, e)| JointAngle::new(name, e.q_parent_child, e.fallback))
+        .collect()
 }

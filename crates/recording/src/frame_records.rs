@@ -69,13 +69,26 @@ pub fn frame_records(
     records
 }
 
+/// The frame-name prefix of the estimated skeleton's segments in `/tf`.
+pub const ESTIMATE_TF_PREFIX: &str = "estimate";
+
+/// Whether a `/tf` payload is the estimated skeleton's (from [`tf_message`]) rather than
+/// another one on the same topic (the simulator's truth).
+pub fn is_estimate_tf(payload: &[u8]) -> bool {
+    let needle = format!("\"{ESTIMATE_TF_PREFIX}/");
+    payload
+        .windows(needle.len())
+        .any(|window| window == needle.as_bytes())
+}
+
 /// The `/tf` message of an estimated skeleton (`poses` in segment order, from
 /// [`estimated_pose`]): its segments as frames `estimate/<segment>` under `world`. The live
 /// Foxglove output sends these same bytes.
 pub fn tf_message(time_ns: u64, skeleton: &Skeleton, poses: &[SegmentPose]) -> Vec<u8> {
     let q: Vec<UnitQuaternion<f64>> = poses.iter().map(|p| p.q_earth_segment).collect();
     let origins: Vec<Point3<f64>> = poses.iter().map(|p| p.origin).collect();
-    FrameTransforms::skeleton(time_ns, "world", "estimate", skeleton, &q, &origins).to_json()
+    FrameTransforms::skeleton(time_ns, "world", ESTIMATE_TF_PREFIX, skeleton, &q, &origins)
+        .to_json()
 }
 
 /// The estimated skeleton: the head's orientation from its sensor and calibration, the

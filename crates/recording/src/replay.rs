@@ -9,17 +9,17 @@
 //! reads the service's configuration. The caller passes the estimator: the recorded one
 //! ([`ReplayInput::estimator`] says which) or another, to compare estimators on one input.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 
 use mocap_kinematics::Skeleton;
 use mocap_pipeline::{
     Baseline, Counters, Estimator, EstimatorRecord, FrameOutput, Hub, Pipeline, PipelineSettings,
-    PipelineSettingsRecord, Request,
+    PipelineSettingsRecord, REPLAY_BATCH, Request,
 };
 use serde::{Deserialize, Serialize};
 
-use crate::frame_records::{estimated_pose, frame_records};
+use crate::frame_records::{estimated_pose, frame_records, is_estimate_tf};
 use crate::{
     Record, RecordedMessage, RecordingReader, RecordingSummary, RecordingWriter, WriterOptions,
     legacy, topic,
@@ -94,6 +94,10 @@ pub struct ReplayInput {
     pub settings: PipelineSettings,
     /// The estimator the live run used, if the recording says (simulated ones do not).
     pub estimator: Option<EstimatorRecord>,
+    /// Frames per network run of a stateless learned estimator ([`REPLAY_BATCH`] by
+    /// default; 1 answers each frame as it comes, as the live run did). Any value gives the
+    /// same replay, byte for byte.
+    pub batch: usize,
 }
 
 impl ReplayInput {
@@ -130,6 +134,7 @@ impl ReplayInput {
             skeleton,
             settings,
             estimator,
+            batch: REPLAY_BATCH,
         })
     }
 
@@ -139,14 +144,16 @@ impl ReplayInput {
     }
 
     /// Feed every datagram through a [`Hub`] — one pipeline per garment, each with an
-    /// estimator from `estimator` — calling `on_frame` for each frame (in order, with its
-    /// garment's pipeline) and `on_message` for every recorded message in log-time order
-    /// (datagrams included), e.g. to copy truth. Frames are emitted up to the last frame
-    /// the live run emitted (its `/pose/joints`), or up to the last datagram.
+    /// estimator from `estimator` — calling `on_frame` for each frame (in order per garment)
+    /// and `on_message` for every recorded message in log-time order (datagrams included),
+    /// e.g. to copy truth. Frames are emitted up to the last frame the live run emitted (its
+    /// `/pose/joints`), or up to the last datagram. A stateless network answers
+    /// [`ReplayInput::batch`] frames per run, so frames come out in batches, later than the
+    /// datagrams that made them; each is the frame the live run made, bit for bit.
     pub fn run(
         &self,
         mut estimator: impl FnMut() -> Box<dyn Estimator> + Send + 'static,
-        mut on_frame: impl FnMut(&FrameOutput, &Pipeline),
+        mut on_frame: impl FnMut(&FrameOutput),
         mut on_message: impl FnMut(&RecordedMessage),
         mut pace: impl FnMut(u64),
     ) -> Result<ReplaySummary, ReplayError> {
@@ -159,6 +166,7 @@ impl ReplayInput {
         )?;
         let (settings, skeleton) = (self.settings.clone(), self.skeleton.clone());
         let requests = self.requests()?;
+        let batch = self.batch;
         let mut hub = Hub::new(move |garment_id: u16| {
             if settings.garment_id.is_some_and(|only| only != garment_id) {
                 return None;
@@ -168,6 +176,8 @@ impl ReplayInput {
                 ..settings.clone()
             };
             let mut pipeline = Pipeline::new(settings, skeleton.clone(), estimator()).ok()?;
+            // A stateless network answers a batch of frames per run, each as it would alone.
+            pipeline.batch_estimates(batch);
             // Each request takes effect at the frame it did live, wherever the replay is then.
             for request in requests.iter().filter(|r| r.garment == garment_id) {
                 pipeline.schedule(request.frame, request.request);
@@ -177,16 +187,12 @@ impl ReplayInput {
         let end_of_recorded_frames = self.recorded_frames_end()?;
         let mut out = Vec::new();
         let (mut datagrams, mut first, mut last) = (0u64, None, 0u64);
-        let mut emit = |hub: &Hub, out: &mut Vec<(u16, FrameOutput)>| {
-            for (garment_id, frame) in out.drain(..) {
-                let pipeline = hub.garment(garment_id).expect("frames come from a garment");
-                on_frame(&frame, pipeline);
-            }
-        };
+        let mut order = Interleave::default();
         for message in self.reader.messages(None)? {
             let message = message?;
-            on_message(&message);
             if &*message.topic != topic::GARMENT_DATAGRAM.name {
+                order.message(message);
+                order.drain(&mut on_message, &mut on_frame);
                 continue;
             }
             // A datagram's receive time is its publish time (its log time is later when the
@@ -199,13 +205,18 @@ impl ReplayInput {
             // A live run records only the datagrams its verifier admitted (docs/protocol.md's
             // authenticated variant among them), so their tags are not checked again.
             hub.push_verified(&message.data, received_ns, &mut out);
-            emit(&hub, &mut out);
+            order.message(message);
+            order.built(&hub, &mut out);
+            order.drain(&mut on_message, &mut on_frame);
         }
         let Some(first) = first else {
             return Err(ReplayError::NoDatagrams(path));
         };
         hub.poll(end_of_recorded_frames.unwrap_or(last).max(last), &mut out);
-        emit(&hub, &mut out);
+        order.built(&hub, &mut out);
+        hub.flush(&mut out);
+        order.built(&hub, &mut out);
+        order.drain(&mut on_message, &mut on_frame);
         let counters = hub.total_counters();
         Ok(ReplaySummary {
             datagrams,
@@ -253,6 +264,67 @@ impl ReplayInput {
     }
 }
 
+/// Hands out the messages and the frames of a replay in the order an unbatched replay
+/// does — each frame right after the message whose push built it — although a batching
+/// estimator hands its frames out later: so an output recording is the same, byte for byte.
+#[derive(Default)]
+struct Interleave {
+    queue: VecDeque<Slot>,
+    /// Sequence number of the queue's front slot.
+    front: u64,
+    /// Per garment: frames built so far, and the slots of its frames not out yet.
+    garments: BTreeMap<u16, (u64, VecDeque<u64>)>,
+}
+
+enum Slot {
+    Message(RecordedMessage),
+    Frame(Option<FrameOutput>),
+}
+
+impl Interleave {
+    fn message(&mut self, message: RecordedMessage) {
+        self.queue.push_back(Slot::Message(message));
+    }
+
+    /// Takes note of the frames built since the last call (a slot each, in the order built)
+    /// and files the frames `out` holds into their slots.
+    fn built(&mut self, hub: &Hub, out: &mut Vec<(u16, FrameOutput)>) {
+        for (garment, built) in hub.frames_built() {
+            let (known, slots) = self.garments.entry(garment).or_default();
+            for _ in *known..built {
+                slots.push_back(self.front + self.queue.len() as u64);
+                self.queue.push_back(Slot::Frame(None));
+            }
+            *known = built;
+        }
+        for (garment, frame) in out.drain(..) {
+            let slot = self
+                .garments
+                .get_mut(&garment)
+                .and_then(|(_, slots)| slots.pop_front())
+                .expect("every frame out was built, so it has a slot");
+            self.queue[(slot - self.front) as usize] = Slot::Frame(Some(frame));
+        }
+    }
+
+    /// Hands out the front of the queue up to the first frame still held.
+    fn drain(
+        &mut self,
+        on_message: &mut impl FnMut(&RecordedMessage),
+        on_frame: &mut impl FnMut(&FrameOutput),
+    ) {
+        while let Some(front) = self.queue.front() {
+            match front {
+                Slot::Message(message) => on_message(message),
+                Slot::Frame(Some(frame)) => on_frame(frame),
+                Slot::Frame(None) => break,
+            }
+            self.queue.pop_front();
+            self.front += 1;
+        }
+    }
+}
+
 /// Replay `input`, each garment with an estimator from `estimator`; with `out`, write a new
 /// recording holding the input's datagrams, truth and metadata plus the replayed frames.
 /// With `realtime`, pace the datagrams at their recorded rate.
@@ -276,14 +348,16 @@ pub fn replay_to_file(
     let mut write_error = None;
     let mut copy = |message: &RecordedMessage| {
         let Some(writer) = &writer else { return };
-        // The input's own frames are replaced by the replayed ones.
+        // The input's own frames are replaced by the replayed ones; other transforms (the
+        // simulator's truth skeleton) are kept.
         let replaced = [
             topic::POSE_JOINTS.name,
             topic::FUSION_ORIENTATION.name,
-            topic::TF.name,
             topic::DIAGNOSTICS.name,
         ];
-        if replaced.contains(&&*message.topic) {
+        if replaced.contains(&&*message.topic)
+            || (*message.topic == *topic::TF.name && is_estimate_tf(&message.data))
+        {
             return;
         }
         if let Some(topic) = topic::topic_by_name(&message.topic) {
@@ -299,8 +373,14 @@ pub fn replay_to_file(
     let skeleton = input.skeleton.clone();
     let mut frame_error = None;
     let mut calibrations = 0;
-    let write_frame = |frame: &FrameOutput, pipeline: &Pipeline| {
+    // The calibration in force at each garment's latest frame: frames may come out after
+    // their pipeline has calibrated again (batched estimates), so never the pipeline's own.
+    let mut in_force: BTreeMap<u16, mocap_kinematics::Calibration> = BTreeMap::new();
+    let write_frame = |frame: &FrameOutput| {
         on_frame(frame);
+        if let Some(calibration) = &frame.new_calibration {
+            in_force.insert(frame.joints.garment, calibration.clone());
+        }
         let Some(writer) = &writer else { return };
         if let Some(calibration) = &frame.new_calibration {
             calibrations += 1;
@@ -316,8 +396,8 @@ pub fn replay_to_file(
                 frame_error.get_or_insert(error);
             }
         }
-        let poses = pipeline
-            .calibration()
+        let poses = in_force
+            .get(&frame.joints.garment)
             .and_then(|c| estimated_pose(frame, &skeleton, c));
         for record in frame_records(frame, &skeleton, poses.as_deref()) {
             if let Err(error) = writer.write(record) {

@@ -18,6 +18,7 @@ mod output_vrchat;
 mod recording_schemas;
 #[path = "../../../recording/tests/it/recording_support.rs"]
 mod recording_support;
+mod replay_learned;
 mod service_api;
 mod service_auth;
 mod service_disk_full;

@@ -56,11 +56,11 @@ use std::fmt;
 use std::str::FromStr;
 
 use mocap_infer::{ContextWindow, FeatureSpec, ModelError, OnnxModel, OutputKind, SpecError};
-use mocap_kinematics::Skeleton;
+use mocap_kinematics::{Calibration, Skeleton};
 use serde::{Deserialize, Serialize};
 
-use super::{Baseline, Estimator};
-use crate::frame::{EstimatorInput, JointEstimate};
+use super::{Baseline, BatchedEstimator, Estimator};
+use crate::frame::{EstimatorInput, JointEstimate, SensorSnapshot};
 
 /// Which estimator to run (`--estimator baseline|hybrid|e2e`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -208,6 +208,47 @@ struct LearnedCore {
     /// Its per-joint gate logits (empty without a gate).
     gate: Vec<f32>,
     inference_failures: u64,
+    /// The model file, kept to plan a batched copy ([`LearnedCore::batch_frames`]).
+    model_bytes: Vec<u8>,
+    /// Replay's frames held for one batched run, when batching.
+    batch: Option<FrameBatch>,
+}
+
+/// Frames held for one run of the batched plan (replay and evaluation of a stateless model).
+struct FrameBatch {
+    model: OnnxModel,
+    /// One window per row, rows in the order held.
+    features: Vec<f32>,
+    /// One baseline per row (empty when the model reads none).
+    baseline: Vec<f32>,
+    held: Vec<HeldFrame>,
+    rows: usize,
+}
+
+/// One held frame: its input, and what [`LearnedCore::prepare`] left for its answer.
+struct HeldFrame {
+    frame: u64,
+    calibration: Calibration,
+    sensors: Vec<Option<SensorSnapshot>>,
+    /// Its row in the batch; `None`: the network had no input for it (every joint falls back).
+    row: Option<usize>,
+    baseline_out: Vec<JointEstimate>,
+    segment_stale: Vec<bool>,
+    /// The network's outputs and gate logits for it, once the batch has run.
+    outputs: Vec<f32>,
+    gate: Vec<f32>,
+    /// Whether the batched run succeeded.
+    ran: bool,
+}
+
+impl HeldFrame {
+    fn input(&self) -> EstimatorInput<'_> {
+        EstimatorInput {
+            frame: self.frame,
+            calibration: &self.calibration,
+            sensors: &self.sensors,
+        }
+    }
 }
 
 impl LearnedCore {
@@ -231,11 +272,17 @@ impl LearnedCore {
             }
         })?;
         // The hash comparison inside catches any remaining difference (names, order).
+        let bytes = model.bytes.to_vec();
         let model = OnnxModel::from_bytes(model.bytes, &running, kind).map_err(model_error)?;
-        Self::new(model, running, skeleton)
+        Self::new(model, bytes, running, skeleton)
     }
 
-    fn new(model: OnnxModel, spec: FeatureSpec, skeleton: &Skeleton) -> Result<Self, LearnedError> {
+    fn new(
+        model: OnnxModel,
+        model_bytes: Vec<u8>,
+        spec: FeatureSpec,
+        skeleton: &Skeleton,
+    ) -> Result<Self, LearnedError> {
         let running_outputs = spec.outputs(model.metadata().output_kind).len();
         let io = model.io();
         let joints = skeleton.joint_count();
@@ -262,13 +309,21 @@ impl LearnedCore {
             outputs: vec![0.0; running_outputs],
             gate: vec![0.0; if io.gate { joints } else { 0 }],
             inference_failures: 0,
+            model_bytes,
+            batch: None,
         })
     }
 
-    /// One frame: the baseline for fallback, the features into the window, the model run
-    /// into `outputs`. False when the network could not run, or need not (its floors leave
-    /// every joint to the baseline): every joint then falls back.
+    /// One frame: [`LearnedCore::prepare`], then the model run into `outputs`. False when
+    /// the network could not run, or need not: every joint then falls back.
     fn step(&mut self, input: &EstimatorInput<'_>) -> bool {
+        self.prepare(input) && self.run()
+    }
+
+    /// One frame up to the network: the baseline for fallback, the features into the
+    /// window, the trust bookkeeping and the baseline input. False when the network has no
+    /// input, or need not run (its floors leave every joint to the baseline).
+    fn prepare(&mut self, input: &EstimatorInput<'_>) -> bool {
         self.baseline.estimate(input, &mut self.baseline_out);
         if (0..self.joint_segments.len()).all(|joint| self.gate_floor(joint) >= 1.0) {
             return false;
@@ -321,6 +376,11 @@ impl LearnedCore {
                 }
             }
         }
+        self.window.input().is_some()
+    }
+
+    /// The model run on the prepared window into `outputs` (and `gate`).
+    fn run(&mut self) -> bool {
         let Some(window) = self.window.input() else {
             return false;
         };
@@ -339,6 +399,109 @@ impl LearnedCore {
                 false
             }
         }
+    }
+
+    /// Replay: plan a copy of the model for `frames` frames per run, if it is stateless, and
+    /// hold frames from now on. Returns the frames held per run (1: no batching).
+    fn batch_frames(&mut self, frames: usize) -> usize {
+        let io = self.model.io();
+        if frames <= 1 || io.state_len > 0 {
+            self.batch = None;
+            return 1;
+        }
+        let kind = self.model.metadata().output_kind;
+        let Ok(model) =
+            OnnxModel::from_bytes_batched(&self.model_bytes, self.features.spec(), kind, frames)
+        else {
+            // The batch-1 plan loaded; a batched plan that does not is served one frame at
+            // a time, with the same answers.
+            return 1;
+        };
+        let input_len = self.features.spec().input_len();
+        self.batch = Some(FrameBatch {
+            model,
+            features: vec![0.0; frames * input_len],
+            baseline: vec![0.0; frames * self.baseline_input.len()],
+            held: Vec::with_capacity(frames),
+            rows: 0,
+        });
+        frames
+    }
+
+    /// Prepares `input`'s frame and holds it for the next [`LearnedCore::run_held`].
+    fn hold(&mut self, input: &EstimatorInput<'_>) {
+        let ready = self.prepare(input);
+        let Some(batch) = &mut self.batch else { return };
+        let row = match self.window.input() {
+            Some(window) if ready => {
+                let row = batch.rows;
+                batch.features[row * window.len()..(row + 1) * window.len()]
+                    .copy_from_slice(window);
+                let n = self.baseline_input.len();
+                batch.baseline[row * n..(row + 1) * n].copy_from_slice(&self.baseline_input);
+                batch.rows += 1;
+                Some(row)
+            }
+            _ => None,
+        };
+        batch.held.push(HeldFrame {
+            frame: input.frame,
+            calibration: input.calibration.clone(),
+            sensors: input.sensors.to_vec(),
+            row,
+            baseline_out: self.baseline_out.clone(),
+            segment_stale: self.segment_stale.clone(),
+            outputs: Vec::new(),
+            gate: Vec::new(),
+            ran: false,
+        });
+    }
+
+    /// Frames held (0 without batching).
+    fn held(&self) -> usize {
+        self.batch.as_ref().map_or(0, |b| b.held.len())
+    }
+
+    /// Runs the batched plan once over every held frame and hands them back in order, each
+    /// with its outputs; [`LearnedCore::restore`] then makes one the current frame.
+    fn run_held(&mut self) -> Vec<HeldFrame> {
+        let Some(batch) = &mut self.batch else {
+            return Vec::new();
+        };
+        let mut held = std::mem::take(&mut batch.held);
+        if batch.rows > 0 {
+            // Rows past `rows` hold earlier frames' values: run, never read.
+            let baseline = (!batch.baseline.is_empty()).then_some(&batch.baseline[..]);
+            match batch.model.run_with(&batch.features, baseline) {
+                Ok(outputs) => {
+                    let (n, g) = (self.outputs.len(), self.gate.len());
+                    for frame in &mut held {
+                        let Some(row) = frame.row else { continue };
+                        frame.outputs = outputs.values[row * n..(row + 1) * n].to_vec();
+                        frame.gate = outputs
+                            .gate
+                            .map_or(Vec::new(), |gate| gate[row * g..(row + 1) * g].to_vec());
+                        frame.ran = true;
+                    }
+                }
+                Err(_) => self.inference_failures += batch.rows as u64,
+            }
+        }
+        batch.rows = 0;
+        held
+    }
+
+    /// Makes `frame` the current one, as [`LearnedCore::step`] would have left it; false
+    /// when every joint falls back.
+    fn restore(&mut self, frame: &HeldFrame) -> bool {
+        self.baseline_out.copy_from_slice(&frame.baseline_out);
+        self.segment_stale.copy_from_slice(&frame.segment_stale);
+        if !frame.ran {
+            return false;
+        }
+        self.outputs.copy_from_slice(&frame.outputs);
+        self.gate.copy_from_slice(&frame.gate);
+        true
     }
 
     /// Whether joint `joint` may use the network's estimate this frame.
@@ -390,4 +553,65 @@ fn finite_triple(outputs: &[f32], item: usize) -> Option<[f64; 3]> {
         .iter()
         .all(|v| v.is_finite())
         .then(|| [0, 1, 2].map(|k| f64::from(triple[k])))
+}
+
+/// What each learned estimator adds to the [`LearnedCore`]: its answer for the current
+/// frame, from the core's outputs. One frame at a time and batched replay share it.
+trait Learned: Send {
+    /// Its name in outputs ([`Estimator::name`]).
+    const NAME: &'static str;
+    fn core(&mut self) -> &mut LearnedCore;
+    fn core_ref(&self) -> &LearnedCore;
+    /// Every joint of the current frame into `out`, the core having run the network.
+    fn answer(&mut self, input: &EstimatorInput<'_>, out: &mut [JointEstimate]);
+}
+
+impl<L: Learned> Estimator for L {
+    fn name(&self) -> &'static str {
+        L::NAME
+    }
+
+    fn estimate(&mut self, input: &EstimatorInput<'_>, out: &mut [JointEstimate]) {
+        if self.core().step(input) {
+            self.answer(input, out);
+        } else {
+            self.core().fall_back_everywhere(out);
+        }
+    }
+
+    fn batch_frames(&mut self, frames: usize) -> usize {
+        self.core().batch_frames(frames)
+    }
+
+    fn as_batched(&mut self) -> Option<&mut dyn BatchedEstimator> {
+        Some(self)
+    }
+
+    fn reset(&mut self) {
+        self.core().reset();
+    }
+}
+
+impl<L: Learned> BatchedEstimator for L {
+    fn hold(&mut self, input: &EstimatorInput<'_>) {
+        self.core().hold(input);
+    }
+
+    fn held(&self) -> usize {
+        self.core_ref().held()
+    }
+
+    /// The held frames answered in order, each as [`Estimator::estimate`] would have.
+    fn release(&mut self, out: &mut dyn FnMut(&[JointEstimate])) {
+        let held = self.core().run_held();
+        let mut estimates = self.core().baseline_out.clone();
+        for frame in &held {
+            if self.core().restore(frame) {
+                self.answer(&frame.input(), &mut estimates);
+            } else {
+                self.core().fall_back_everywhere(&mut estimates);
+            }
+            out(&estimates);
+        }
+    }
 }

@@ -20,6 +20,30 @@ pub trait Estimator: Send {
     fn estimate(&mut self, input: &EstimatorInput<'_>, out: &mut [JointEstimate]);
     /// Forget temporal state (a new calibration or a gap in the data).
     fn reset(&mut self) {}
+    /// Replay and evaluation: answer up to `frames` frames per network run, the same
+    /// answers bit for bit. Returns the frames held per run: 1 (the default, and any
+    /// estimator whose network carries state from frame to frame) keeps
+    /// [`Estimator::estimate`]; more makes the estimator a [`BatchedEstimator`] from now on
+    /// ([`Estimator::as_batched`]). The live service never asks: a held frame waits.
+    fn batch_frames(&mut self, frames: usize) -> usize {
+        let _ = frames;
+        1
+    }
+    /// The estimator's batched side, once [`Estimator::batch_frames`] gave more than 1.
+    fn as_batched(&mut self) -> Option<&mut dyn BatchedEstimator> {
+        None
+    }
+}
+
+/// An estimator that holds frames and answers them together, in one network run.
+pub trait BatchedEstimator {
+    /// Prepares one frame (everything but the network) and holds it.
+    fn hold(&mut self, input: &EstimatorInput<'_>);
+    /// Frames held.
+    fn held(&self) -> usize;
+    /// Runs the network once over the held frames and hands each frame's estimate to
+    /// `out`, in the order held.
+    fn release(&mut self, out: &mut dyn FnMut(&[JointEstimate]));
 }
 
 /// The paper's baseline: Eq. 2 with the calibration-time displacements `R_S^B`, assumed

@@ -2,6 +2,7 @@
 //! file): the learned estimators against independent references, and the pipeline driven
 //! by the simulator.
 
+mod learned_batched;
 mod learned_estimators;
 mod learned_fallback;
 mod learned_fixtures;

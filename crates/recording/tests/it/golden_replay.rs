@@ -183,3 +183,55 @@ fn a_recording_made_before_the_settings_record_replays_from_its_configuration() 
         recorded_pose_joints(&mocap_testdata::fixture(LIVE_GOLDEN))
     );
 }
+
+#[test]
+fn a_batched_learned_replay_writes_the_same_file_as_one_frame_at_a_time() {
+    let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models");
+    let dir = scratch("batched");
+    for (kind, file) in [
+        ("e2e", "e2e_default_13_loose.onnx"),
+        ("hybrid", "hybrid_default_13_loose.onnx"),
+    ] {
+        let bytes = std::fs::read(models.join(file)).unwrap();
+        let mut written = Vec::new();
+        for batch in [1, 5, mocap_pipeline::REPLAY_BATCH] {
+            let mut input = ReplayInput::open(&mocap_testdata::fixture(LIVE_GOLDEN)).unwrap();
+            input.batch = batch;
+            let skeleton = input.skeleton.clone();
+            let bytes = bytes.clone();
+            let estimator = move || -> Box<dyn mocap_pipeline::Estimator> {
+                let model = mocap_pipeline::ModelBytes {
+                    name: file,
+                    bytes: &bytes,
+                };
+                match kind {
+                    "e2e" => {
+                        Box::new(mocap_pipeline::EndToEnd::from_model(model, &skeleton).unwrap())
+                    }
+                    _ => Box::new(mocap_pipeline::Hybrid::from_model(model, &skeleton).unwrap()),
+                }
+            };
+            let out = dir.join(format!("{kind}_{batch}.mcap"));
+            let mut answered = 0;
+            mocap_recording::replay::replay_to_file(&input, estimator, Some(&out), false, |f| {
+                answered += f
+                    .joints
+                    .joints
+                    .iter()
+                    .filter(|j| j.valid && !j.fallback)
+                    .count();
+            })
+            .unwrap();
+            assert!(answered > 200, "{kind}: {answered} joints from the network");
+            written.push(std::fs::read(&out).unwrap());
+        }
+        assert!(
+            written[0] == written[1],
+            "{kind}: batch 5 wrote another file"
+        );
+        assert!(
+            written[0] == written[2],
+            "{kind}: batch 32 wrote another file"
+        );
+    }
+}

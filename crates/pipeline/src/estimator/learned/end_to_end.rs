@@ -6,8 +6,7 @@
 use mocap_infer::{OutputKind, gate_gain, residual_rotation, rotation_from_euler_zyx};
 use mocap_kinematics::Skeleton;
 
-use super::{LearnedCore, LearnedError, ModelBytes, finite_triple};
-use crate::estimator::Estimator;
+use super::{Learned, LearnedCore, LearnedError, ModelBytes, finite_triple};
 use crate::frame::{EstimatorInput, JointEstimate};
 
 /// The end-to-end estimator; the model's metadata (`mocap_infer::ModelIo`) says which of
@@ -86,23 +85,22 @@ impl EndToEnd {
     }
 }
 
-impl Estimator for EndToEnd {
-    fn name(&self) -> &'static str {
-        "e2e"
+impl Learned for EndToEnd {
+    const NAME: &'static str = "e2e";
+
+    fn core(&mut self) -> &mut LearnedCore {
+        &mut self.core
     }
 
-    fn estimate(&mut self, input: &EstimatorInput<'_>, out: &mut [JointEstimate]) {
-        if !self.core.step(input) {
-            return self.core.fall_back_everywhere(out);
-        }
+    fn core_ref(&self) -> &LearnedCore {
+        &self.core
+    }
+
+    fn answer(&mut self, _input: &EstimatorInput<'_>, out: &mut [JointEstimate]) {
         for (joint, o) in out.iter_mut().enumerate() {
             *o = self
                 .joint(joint)
                 .unwrap_or_else(|| self.core.fallback(joint));
         }
-    }
-
-    fn reset(&mut self) {
-        self.core.reset();
     }
 }

@@ -6,8 +6,7 @@ use mocap_infer::{OutputKind, rotation_from_euler_zyx};
 use mocap_kinematics::{RotationChain, Skeleton};
 use nalgebra::UnitQuaternion;
 
-use super::{LearnedCore, LearnedError, ModelBytes, finite_triple};
-use crate::estimator::Estimator;
+use super::{Learned, LearnedCore, LearnedError, ModelBytes, finite_triple};
 use crate::frame::{EstimatorInput, JointEstimate};
 
 /// The hybrid estimator (paper, method 1).
@@ -70,14 +69,20 @@ impl Hybrid {
     }
 }
 
-impl Estimator for Hybrid {
-    fn name(&self) -> &'static str {
-        "hybrid"
+impl Learned for Hybrid {
+    const NAME: &'static str = "hybrid";
+
+    fn core(&mut self) -> &mut LearnedCore {
+        &mut self.core
     }
 
-    fn estimate(&mut self, input: &EstimatorInput<'_>, out: &mut [JointEstimate]) {
+    fn core_ref(&self) -> &LearnedCore {
+        &self.core
+    }
+
+    fn answer(&mut self, input: &EstimatorInput<'_>, out: &mut [JointEstimate]) {
         let calibration = &input.calibration.q_segment_sensor;
-        if !self.core.step(input) || calibration.len() != self.q_segment_sensor.len() {
+        if calibration.len() != self.q_segment_sensor.len() {
             return self.core.fall_back_everywhere(out);
         }
         self.q_segment_sensor.copy_from_slice(calibration);
@@ -117,9 +122,5 @@ impl Estimator for Hybrid {
                 _ => self.core.fallback(joint),
             };
         }
-    }
-
-    fn reset(&mut self) {
-        self.core.reset();
     }
 }
