@@ -56,6 +56,10 @@ variant e2e e2e_residual --form residual
 variant e2e e2e_gated --form gated
 variant e2e e2e_gated_gru --form gated --architecture gru --window 1 --layers 2
 variant e2e e2e_local_gated --form gated --architecture local --baseline-input
+# The same local network with a longer budget (its validation MAE was still falling at epoch
+# 12): early stopping on validation, patience 4, picks the epoch (later flags win).
+variant e2e e2e_local_gated_long --form gated --architecture local --baseline-input \
+    --epochs 28 --patience 4
 variant hybrid hybrid_mlp
 variant hybrid hybrid_local --architecture local --baseline-input
 # Gate floors, per joint, chosen on the validation trials only (mocap_lab::gate_floor: a
@@ -73,7 +77,8 @@ floors() { # MODEL OUT PRESET...: the sweep into $WORK/floors/<OUT's name>.{md,j
         > "$report.md"
     tail -1 "$report.md"
 }
-for name in e2e_absolute e2e_residual e2e_gated e2e_gated_gru e2e_local_gated hybrid_mlp hybrid_local; do
+for name in e2e_absolute e2e_residual e2e_gated e2e_gated_gru e2e_local_gated e2e_local_gated_long \
+    hybrid_mlp hybrid_local; do
     floors "$COMPARE/$name.onnx" "$COMPARE/$name.onnx" loose tight extreme
 done
 # The shipped form of each estimator: the one whose RMSE, relative to the baseline's, is
@@ -91,7 +96,7 @@ def key(path):
     choice = json.loads(path.read_text())
     trained = next(r["scores"] for r in choice["rows"] if r["floor"] == 0)
     return ratio(choice["chosen"], choice["sets"]), ratio(trained, choice["sets"])
-names = ("absolute", "residual", "gated", "gated_gru", "local_gated", "mlp", "local")
+names = ("absolute", "residual", "gated", "gated_gru", "local_gated", "local_gated_long", "mlp", "local")
 paths = [folder / f"{kind}_{n}.json" for n in names]
 scores = {p.stem: key(p) for p in paths if p.exists()}
 for name, (floored, trained) in sorted(scores.items(), key=lambda item: item[1]):

@@ -9,7 +9,9 @@
 //!   against the budget (p99 ≤ 1 ms), with the `poll` alone (last datagram in → joint
 //!   angles out) beside it.
 //! - `replay/*`: a whole 60 s trial (3 s T-pose included) replayed through a fresh pipeline
-//!   as fast as it goes, no I/O: frames per second (criterion's "elem/s") and × real time.
+//!   as fast as it goes, no I/O: frames per second (criterion's "elem/s") and × real time;
+//!   `replay/*/batched` with a stateless network answering `REPLAY_BATCH` frames per run,
+//!   as `mocapd replay` and the evaluation run it (the same frames).
 //!
 //! ```text
 //! cargo bench -p mocap-pipeline --bench pipeline
@@ -40,7 +42,7 @@ use hdrhistogram::Histogram;
 use mocap_kinematics::Skeleton;
 use mocap_pipeline::{
     Estimator, EstimatorKind, FRAME_RATE_HZ, FrameOutput, ModelBytes, Pipeline, PipelineSettings,
-    first_frame_at_or_after, frame_time_ns, learned,
+    REPLAY_BATCH, first_frame_at_or_after, frame_time_ns, learned,
 };
 use mocap_sim::motion::CALIBRATION_HOLD_S;
 use mocap_sim::{Event, Looseness, MotionKind, Simulation, Subject, TrialSpec};
@@ -356,7 +358,11 @@ fn replay(c: &mut Criterion, trials: &[Trial], cases: &[(&str, Vec<Option<Estima
         .sample_size(10)
         .measurement_time(Duration::from_secs(10));
     for (estimator, choices) in cases {
-        for (trial, choice) in trials.iter().zip(choices) {
+        for ((trial, choice), batch) in trials
+            .iter()
+            .zip(choices)
+            .flat_map(|tc| [(tc, 1), (tc, REPLAY_BATCH)])
+        {
             let Some(choice) = choice else { continue };
             let mut out = Vec::new();
             let run = |pipeline: &mut Pipeline, out: &mut Vec<FrameOutput>| {
@@ -367,17 +373,32 @@ fn replay(c: &mut Criterion, trials: &[Trial], cases: &[(&str, Vec<Option<Estima
                     black_box(&*out);
                     out.clear();
                 }
+                pipeline.flush(out);
+                frames += out.len() as u64;
+                black_box(&*out);
+                out.clear();
                 frames
             };
-            let frames = run(&mut choice.pipeline(trial), &mut out);
+            let pipeline = |batch| {
+                let mut pipeline = choice.pipeline(trial);
+                pipeline.batch_estimates(batch);
+                pipeline
+            };
+            if batch > 1 && pipeline(batch).batch_estimates(batch) == 1 {
+                continue; // the baseline: nothing to batch
+            }
+            let frames = run(&mut pipeline(batch), &mut out);
             group.throughput(Throughput::Elements(frames));
             let mut replays = Vec::new();
-            let id = format!("{}/{estimator}", trial.name);
+            let id = match batch {
+                1 => format!("{}/{estimator}", trial.name),
+                _ => format!("{}/{estimator}/batched", trial.name),
+            };
             group.bench_function(&id, |b| {
                 b.iter_custom(|iters| {
                     let mut total = Duration::ZERO;
                     for _ in 0..iters {
-                        let mut pipeline = choice.pipeline(trial);
+                        let mut pipeline = pipeline(batch);
                         let start = Instant::now();
                         let emitted = run(&mut pipeline, &mut out);
                         let elapsed = start.elapsed();
