@@ -101,7 +101,11 @@ pub async fn run(
     let stop = Arc::new(AtomicBool::new(false));
     let streamer = {
         let stop = stop.clone();
-        std::thread::spawn(move || stream(sim, target, &records, &stop))
+        std::thread::spawn(move || {
+            // The simulated garment stands in for hardware that has its own CPU.
+            mocap_recording::run_in_background();
+            stream(sim, target, &records, &stop)
+        })
     };
     let done = Arc::new(tokio::sync::Notify::new());
     let run = {

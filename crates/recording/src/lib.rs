@@ -69,6 +69,18 @@ pub mod truth;
 mod writer;
 mod writer_thread;
 
+/// How much nicer than the frame loop the threads that serve it run (the writer, the
+/// outputs, the demo's simulated garment): on a 2-core hub they share the CPU with the
+/// frame clock, which must not wait behind them (its work is bounded, theirs is queued).
+pub const BACKGROUND_NICE: i32 = 10;
+
+/// Lowers the calling thread's scheduling priority to [`BACKGROUND_NICE`] (Linux keeps a
+/// nice value per thread; no privilege is needed to lower it). Best effort: where the
+/// system refuses, the thread runs as it was.
+pub fn run_in_background() {
+    let _ = rustix::process::setpriority_process(Some(rustix::thread::gettid()), BACKGROUND_NICE);
+}
+
 /// The version of the `mcap` crate that writes the files (recorded in `versions`).
 pub const MCAP_CRATE_VERSION: &str = mcap::VERSION;
 

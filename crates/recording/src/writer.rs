@@ -212,7 +212,11 @@ impl RecordingWriter {
         );
         let thread = std::thread::Builder::new()
             .name("mcap-writer".into())
-            .spawn(move || state.run(receiver))
+            .spawn(move || {
+                // Compression and disk writes wait; the live frame loop must not.
+                crate::run_in_background();
+                state.run(receiver)
+            })
             .map_err(|e| RecordingError::io(&path, "start the writer thread", e))?;
         Ok(Self {
             path,

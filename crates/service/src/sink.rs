@@ -103,7 +103,11 @@ impl OutputWorker {
             .name(format!("output-{name}"))
             .spawn({
                 let counters = Arc::clone(&counters);
-                move || run(sink, &frames, &counters)
+                move || {
+                    // Behind a bounded queue: a slow output drops frames, never delays one.
+                    mocap_recording::run_in_background();
+                    run(sink, &frames, &counters)
+                }
             })?;
         Ok(Self {
             name,
