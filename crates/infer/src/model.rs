@@ -409,9 +409,10 @@ impl OnnxModel {
     /// As [`OnnxModel::from_bytes`], planned for `batch` frames per run: every run then
     /// takes `batch` windows (and baselines) one after the other and returns `batch`
     /// answers in the same order. Each frame's answer is the one a batch-1 model gives it
-    /// bit for bit where tract runs the same kernels for both shapes (the replay tests check
-    /// it on every shipped model). Only for a stateless model: a recurrent one carries its
-    /// state from one frame to the next.
+    /// bit for bit where tract runs the same kernels for both shapes: so on this project's
+    /// x86-64 test machines for every committed model (a test below), and the pipeline
+    /// probes it on the running CPU before it batches. Only for a stateless model: a
+    /// recurrent one carries its state from one frame to the next.
     pub fn from_bytes_batched(
         bytes: &[u8],
         running: &FeatureSpec,

@@ -43,7 +43,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 
 /// Replay a recording.
 pub fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
-    let input = ReplayInput::open(&args.input)?;
+    let mut input = ReplayInput::open(&args.input)?;
+    if args.realtime {
+        // Paced like the live run, frames leave as they did live, not 32 at a time.
+        input.batch = 1;
+    }
     // Every garment gets its own estimator; the first is built here, so a missing or
     // refused model is an error before anything is replayed.
     let choice = args.estimator.choice();

@@ -410,7 +410,7 @@ impl LearnedCore {
             return 1;
         }
         let kind = self.model.metadata().output_kind;
-        let Ok(model) =
+        let Ok(mut model) =
             OnnxModel::from_bytes_batched(&self.model_bytes, self.features.spec(), kind, frames)
         else {
             // The batch-1 plan loaded; a batched plan that does not is served one frame at
@@ -418,10 +418,16 @@ impl LearnedCore {
             return 1;
         };
         let input_len = self.features.spec().input_len();
+        let baseline_len = self.baseline_input.len();
+        if !same_answers(&mut self.model, &mut model, frames, input_len, baseline_len) {
+            // tract picked kernels for the batched shapes that round differently on this
+            // CPU: one frame at a time keeps replay equal to the live run.
+            return 1;
+        }
         self.batch = Some(FrameBatch {
             model,
             features: vec![0.0; frames * input_len],
-            baseline: vec![0.0; frames * self.baseline_input.len()],
+            baseline: vec![0.0; frames * baseline_len],
             held: Vec::with_capacity(frames),
             rows: 0,
         });
@@ -544,6 +550,51 @@ impl LearnedCore {
         self.tainted = false;
         self.model.reset_state();
     }
+}
+
+/// Whether `batched` (planned for `frames` frames per run) answers a probe batch bit for bit
+/// as `single` answers each of its frames (windows of `input_len` values, baselines of
+/// `baseline_len`, 0 when the model reads none). Kernels are chosen by shape, not by data,
+/// so one probe shows whether the two plans compute alike.
+fn same_answers(
+    single: &mut OnnxModel,
+    batched: &mut OnnxModel,
+    frames: usize,
+    input_len: usize,
+    baseline_len: usize,
+) -> bool {
+    let features: Vec<f32> = (0..frames * input_len)
+        .map(|i| (i as f32 * 0.618).sin())
+        .collect();
+    let baseline: Vec<f32> = (0..frames * baseline_len / 4)
+        .flat_map(|i| {
+            let a = (i as f32 * 0.37).sin() * 0.5;
+            [a.cos(), a.sin(), 0.0, 0.0]
+        })
+        .collect();
+    let reads_baseline = baseline_len > 0;
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let Ok(out) = batched.run_with(&features, reads_baseline.then_some(&baseline[..])) else {
+        return false;
+    };
+    let (values, gate) = (bits(out.values), out.gate.map(bits));
+    let (n, g) = (
+        values.len() / frames,
+        gate.as_ref().map_or(0, |g| g.len() / frames),
+    );
+    (0..frames).all(|frame| {
+        let window = &features[frame * input_len..(frame + 1) * input_len];
+        let base = &baseline[frame * baseline_len..(frame + 1) * baseline_len];
+        let Ok(one) = single.run_with(window, reads_baseline.then_some(base)) else {
+            return false;
+        };
+        bits(one.values) == values[frame * n..(frame + 1) * n]
+            && match (&gate, one.gate) {
+                (Some(gate), Some(one)) => bits(one) == gate[frame * g..(frame + 1) * g],
+                (None, None) => true,
+                _ => false,
+            }
+    })
 }
 
 /// The Euler triple `[z, y, x]` (rad) at `item` of a network output, if finite.
