@@ -6,22 +6,13 @@ use crate::cli_support::{mocapd, mocapd_ok};
 use std::path::Path;
 
 use crate::bvh_support::{joint_angles_via_mocap_bvh, largest_difference_deg};
-use crate::recording_support::scratch_dir;
+use crate::recording_support::{payloads, scratch_dir};
 use mocap_bvh::Bvh;
 use mocap_kinematics::{Skeleton, from_wxyz};
 use mocap_pipeline::JointFrame;
+use mocap_recording::topic;
 use mocap_recording::truth::TruthJoints;
-use mocap_recording::{RecordingReader, topic};
 use nalgebra::UnitQuaternion;
-
-fn payloads(path: &Path, topic: &str) -> Vec<Vec<u8>> {
-    RecordingReader::open(path)
-        .unwrap()
-        .messages(Some(&[topic]))
-        .unwrap()
-        .map(|m| m.unwrap().data)
-        .collect()
-}
 
 fn export(input: &Path, out: &Path, source: &str) -> Bvh {
     let printed = mocapd_ok(&[

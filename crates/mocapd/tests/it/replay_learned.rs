@@ -7,17 +7,9 @@ use std::path::Path;
 
 use crate::api_support::temp_dir;
 use crate::cli_support::mocapd_ok;
+use crate::recording_support::payloads;
 use mocap_recording::frame_records::is_estimate_tf;
-use mocap_recording::{RecordingReader, topic};
-
-fn payloads(path: &Path, name: &str) -> Vec<Vec<u8>> {
-    RecordingReader::open(path)
-        .unwrap()
-        .messages(Some(&[name]))
-        .unwrap()
-        .map(|m| m.unwrap().data)
-        .collect()
-}
+use mocap_recording::topic;
 
 #[test]
 fn a_live_learned_run_replays_byte_for_byte_with_batched_networks() {

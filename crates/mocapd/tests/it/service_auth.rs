@@ -8,6 +8,7 @@
 use crate::api_support::start_baseline;
 use crate::api_support::{authenticate, get, loopback_config, metric, pace, temp_dir, trial};
 
+use crate::recording_support::payloads;
 use mocap_pipeline::Baseline;
 use mocap_protocol::Authenticator;
 use mocap_recording::replay::{ReplayInput, replay_to_file};
@@ -15,15 +16,6 @@ use mocap_recording::{RecordingReader, topic};
 use mocap_service::{GarmentConfig, Secret};
 
 const KEY: &str = "8e1f0c3b5a7d9e2f4c6b8a0d1e3f5a7c9b2d4e6f8a1c3e5b7d9f0a2c4e6b8d0f";
-
-fn pose_joints(path: &std::path::Path) -> Vec<Vec<u8>> {
-    RecordingReader::open(path)
-        .unwrap()
-        .messages(Some(&[topic::POSE_JOINTS.name]))
-        .unwrap()
-        .map(|m| m.unwrap().data)
-        .collect()
-}
 
 #[test]
 fn a_keyed_garment_is_admitted_only_with_valid_tags_and_new_sequence_numbers() {
@@ -114,7 +106,7 @@ fn a_keyed_garment_is_admitted_only_with_valid_tags_and_new_sequence_numbers() {
         !config.contains(KEY) && config.contains("<redacted>"),
         "{config}"
     );
-    let live = pose_joints(&recording);
+    let live = payloads(&recording, topic::POSE_JOINTS.name);
     let out = dir.join("replayed.mcap");
     let input = ReplayInput::open(&recording).unwrap();
     let skeleton = input.skeleton.clone();
@@ -126,7 +118,7 @@ fn a_keyed_garment_is_admitted_only_with_valid_tags_and_new_sequence_numbers() {
         |_| {},
     )
     .unwrap();
-    let replayed_frames = pose_joints(&out);
+    let replayed_frames = payloads(&out, topic::POSE_JOINTS.name);
     assert_eq!(replayed_frames.len(), live.len());
     assert!(replayed_frames == live, "the replay equals the live run");
     let _ = std::fs::remove_dir_all(&dir);

@@ -67,21 +67,20 @@ fn batched_frames_are_the_frames_one_at_a_time_bit_for_bit() {
             "{}: {calibrated} calibrated frames",
             path.display()
         );
-        let networked = single
-            .iter()
-            .flat_map(|f| &f.joints.joints)
-            .filter(|j| j.valid && !j.fallback)
-            .count();
+        let joints = |keep: fn(&mocap_pipeline::JointAngle) -> bool| {
+            single
+                .iter()
+                .flat_map(|f| &f.joints.joints)
+                .filter(|j| keep(j))
+                .count()
+        };
+        let networked = joints(|j| j.valid && !j.fallback);
         assert!(
             networked > 0,
             "{}: the network never answered",
             path.display()
         );
-        let fallbacks = single
-            .iter()
-            .flat_map(|f| &f.joints.joints)
-            .filter(|j| j.fallback)
-            .count();
+        let fallbacks = joints(|j| j.fallback);
         assert!(fallbacks > 0, "{}: nothing fell back", path.display());
         for batch in [7, 32] {
             let (batched, granted) = frames(&events, build(), &skeleton, batch);

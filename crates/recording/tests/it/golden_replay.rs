@@ -9,7 +9,9 @@
 
 use std::collections::BTreeMap;
 
-use crate::recording_support::replay_with_baseline;
+use crate::recording_support::{payloads, replay_with_baseline};
+
+const POSE_JOINTS: &str = mocap_recording::topic::POSE_JOINTS.name;
 use mocap_recording::replay::ReplayInput;
 use sha2::{Digest, Sha256};
 
@@ -56,16 +58,6 @@ fn replaying_the_golden_recording_reproduces_its_joint_angles() {
         expected.trim(),
         "the pipeline's output changed; if intended, re-bless with MOCAP_BLESS=1 (see tests/fixtures/golden/README.md)"
     );
-}
-
-/// The `/pose/joints` messages of a recording, in order.
-fn recorded_pose_joints(path: &std::path::Path) -> Vec<Vec<u8>> {
-    let reader = mocap_recording::RecordingReader::open(path).expect("the recording opens");
-    reader
-        .messages(Some(&[mocap_recording::topic::POSE_JOINTS.name]))
-        .expect("readable")
-        .map(|m| m.expect("readable").data)
-        .collect()
 }
 
 /// Replays `path` with the settings it records (its estimator is the baseline); its
@@ -121,7 +113,7 @@ const LIVE_GOLDEN: &str = "golden/live_boxing.mcap";
 #[test]
 fn a_live_recording_replays_to_the_frames_the_live_run_emitted() {
     let recording = mocap_testdata::fixture(LIVE_GOLDEN);
-    let recorded = recorded_pose_joints(&recording);
+    let recorded = payloads(&recording, POSE_JOINTS);
     assert!(recorded.len() > 100, "{} frames recorded", recorded.len());
     let replayed = replayed_pose_joints(&recording);
     assert_eq!(replayed.len(), recorded.len());
@@ -157,7 +149,7 @@ fn a_renamed_configuration_key_does_not_stop_an_old_recording_replaying() {
     );
     assert_eq!(
         replayed_pose_joints(&renamed),
-        recorded_pose_joints(&mocap_testdata::fixture(LIVE_GOLDEN))
+        payloads(&mocap_testdata::fixture(LIVE_GOLDEN), POSE_JOINTS)
     );
 }
 
@@ -180,7 +172,7 @@ fn a_recording_made_before_the_settings_record_replays_from_its_configuration() 
     );
     assert_eq!(
         replayed_pose_joints(&legacy),
-        recorded_pose_joints(&mocap_testdata::fixture(LIVE_GOLDEN))
+        payloads(&mocap_testdata::fixture(LIVE_GOLDEN), POSE_JOINTS)
     );
 }
 

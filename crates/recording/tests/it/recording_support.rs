@@ -7,6 +7,16 @@ use std::process::Command;
 
 use sha2::{Digest, Sha256};
 
+/// The payloads of a recording's messages on `topic`, in log-time order.
+pub fn payloads(path: &Path, topic: &str) -> Vec<Vec<u8>> {
+    mocap_recording::RecordingReader::open(path)
+        .expect("the recording opens")
+        .messages(Some(&[topic]))
+        .expect("readable")
+        .map(|m| m.expect("readable").data)
+        .collect()
+}
+
 /// A fresh, empty scratch folder for one test.
 pub fn scratch_dir(name: &str) -> PathBuf {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("{name}-{}", std::process::id()));
