@@ -10,7 +10,8 @@
 //!
 //! On a machine shared with other builds criterion's samples (milliseconds each) include
 //! other processes' time slices; the `update_loop` example's best lap and its callgrind
-//! instruction count are the steadier figures.
+//! instruction count are the steadier figures; `scripts/fusion-vs-c.sh` runs that example
+//! beside x-io Fusion's C update in one run.
 
 use std::fs::File;
 use std::hint::black_box;

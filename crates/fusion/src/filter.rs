@@ -199,23 +199,48 @@ impl<T: Real> Filter<T> {
     /// handled exactly. The first sample initialises the orientation with an e-compass.
     #[inline]
     pub fn update(&mut self, t_s: f64, sample: &Sample<T>) -> Result<(), UpdateError> {
-        let admitted = self.admit(Timing::At(t_s), sample)?;
-        self.run_admitted(admitted, sample);
-        Ok(())
+        self.update_timed(Timing::At(t_s), sample)
     }
 
     /// Feeds a sample taken `dt_s` seconds after the previous one (for sources without
     /// timestamps). The first sample initialises the orientation.
     #[inline]
     pub fn update_with_period(&mut self, dt_s: T, sample: &Sample<T>) -> Result<(), UpdateError> {
-        let admitted = self.admit(Timing::After(dt_s), sample)?;
-        self.run_admitted(admitted, sample);
-        Ok(())
+        self.update_timed(Timing::After(dt_s), sample)
     }
 
-    /// [`Filter::update`] or [`Filter::update_with_period`], by `timing`.
+    /// [`Filter::update`] or [`Filter::update_with_period`], by `timing`. A textbook `f32`
+    /// filter's whole update is compiled with AVX's three-operand encodings where the CPU
+    /// has them, the kernel inlined into it: they spare SSE's register copies and the call
+    /// that a separately compiled AVX kernel cost (62 → 46 ns per update; the operations,
+    /// and so the results, are the same). The robust update and `f64` gain nothing from
+    /// it ([`crate::lane::Scalar::AVX_UPDATE`]) and stay as compiled.
     #[inline]
     pub(crate) fn update_timed(
+        &mut self,
+        timing: Timing<T>,
+        sample: &Sample<T>,
+    ) -> Result<(), UpdateError> {
+        #[cfg(target_arch = "x86_64")]
+        if T::AVX_UPDATE && self.robust.is_none() && std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX (checked just above).
+            return unsafe { self.update_timed_avx(timing, sample) };
+        }
+        self.update_timed_here(timing, sample)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn update_timed_avx(
+        &mut self,
+        timing: Timing<T>,
+        sample: &Sample<T>,
+    ) -> Result<(), UpdateError> {
+        self.update_timed_here(timing, sample)
+    }
+
+    #[inline(always)]
+    fn update_timed_here(
         &mut self,
         timing: Timing<T>,
         sample: &Sample<T>,

@@ -180,6 +180,10 @@ simd_lane!(f32x8);
 
 /// What the filter needs of a scalar type beyond [`Lane`].
 pub trait Scalar: Lane<Mask = bool> {
+    /// Whether the textbook update is faster compiled whole with AVX (measured with the
+    /// `update_loop` example: `f32` 62 → 46 ns; `f64` 76 → 84 ns, so not for `f64`).
+    const AVX_UPDATE: bool;
+
     /// `atan2(self, x)`, the angle of the point `(x, self)`, for finite arguments: `f64`'s
     /// own, and for `f32` [`crate::real::atan2_f32`] (libm's `atan2f` took a quarter of
     /// the robust update's instructions).
@@ -197,6 +201,7 @@ pub trait Scalar: Lane<Mask = bool> {
 }
 
 impl Scalar for f32 {
+    const AVX_UPDATE: bool = true;
     #[inline(always)]
     fn polar_angle(self, x: f32) -> f32 {
         crate::real::atan2_f32(self, x)
@@ -210,28 +215,8 @@ impl Scalar for f32 {
         dt: f32,
         beta: f32,
     ) -> Stepped<f32> {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx") {
-            // SAFETY: the CPU has AVX (checked just above).
-            return unsafe { one_in_f32x4_avx(q, gyro, accel, mag, dt, beta) };
-        }
         one_in_f32x4(q, gyro, accel, mag, dt, beta)
     }
-}
-
-/// [`one_in_f32x4`] compiled with AVX's three-operand encodings, which spare SSE's register
-/// copies; the operations, and so the results, are the same.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-fn one_in_f32x4_avx(
-    q: [f32; 4],
-    gyro: [f32; 3],
-    accel: [f32; 3],
-    mag: [f32; 3],
-    dt: f32,
-    beta: f32,
-) -> Stepped<f32> {
-    one_in_f32x4(q, gyro, accel, mag, dt, beta)
 }
 
 /// One filter in lane 0 of the kernel; the other lanes compute on zeros and are dropped.
@@ -262,6 +247,7 @@ fn one_in_f32x4(
 }
 
 impl Scalar for f64 {
+    const AVX_UPDATE: bool = false;
     #[inline(always)]
     fn polar_angle(self, x: f64) -> f64 {
         self.atan2(x)

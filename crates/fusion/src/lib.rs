@@ -86,31 +86,33 @@
 //!
 //! ## Speed
 //!
-//! One update on the committed BROAD fixture slice, on the project's 2-core machine while
-//! other builds ran (load average 9–12). Instructions are callgrind's count of the timed
-//! loop (`valgrind --tool=callgrind --toggle-collect='*run_*_loop*'` on the `update_loop`
-//! example, divided by the updates; independent of the load); "best lap" is that
-//! example's fastest lap of 1000 updates, run directly; criterion is
-//! `cargo bench -p mocap-fusion --bench fusion` (median; its samples include other
-//! processes' time slices). Per IMU for the batch. x-io Fusion's C `FusionAhrsUpdate`
-//! (gcc -O3 -march=native) took 72 ns on the same machine in another engineer's run in
-//! which this crate's scalar update took 146 ns: it could not be built here.
+//! One update on the committed BROAD fixture slice, on the project's 2-core machine (AMD
+//! EPYC, 2.45 GHz, otherwise idle), from `scripts/fusion-vs-c.sh`: it compiles x-io
+//! Fusion's C `FusionAhrsUpdate` (v1.3.3, the `imufusion` sdist from PyPI, gcc -O3
+//! -march=native, Fusion's default settings at the slice's rate) and runs it and the
+//! `update_loop` example alternately, three rounds; "best lap" is the fastest lap of 1000
+//! updates (per IMU for the batch). Instructions are callgrind's count of the timed loop
+//! (`valgrind --tool=callgrind --toggle-collect='*run_*_loop*'`, divided by the updates);
+//! "before" is the code before the textbook update was compiled whole with AVX.
 //!
-//! | update | instructions | best lap | criterion median |
-//! | --- | --- | --- | --- |
-//! | textbook f32 | 515 (577 before) | 103–138 ns (95–137 before) | 216–295 ns (166–476) |
-//! | textbook f64 | 504 (603) | 102–137 ns (108–153) | 210–307 ns (183–315) |
-//! | robust f32 | 859 (1060) | 153–227 ns (185–272) | 368–492 ns (346–576) |
-//! | robust f64 | 1099 (1130) | 198–290 ns (207–295) | 472–575 ns (499–523) |
-//! | batch of 13, per IMU | 174 | 29–49 ns | 64–85 ns |
-//! | batch of 26, per IMU | 170 | 29–44 ns | 63–85 ns |
+//! | update | instructions | best lap |
+//! | --- | --- | --- |
+//! | x-io Fusion C (`FusionAhrsUpdate`) | 284 | 40.9–41.8 ns |
+//! | textbook f32 | 431 (515 before) | 46.1–46.3 ns (62.5–65.0 before) |
+//! | textbook f64 | 469 (504) | 76.1 ns (80.9–81.3) |
+//! | robust f32 | 863 (859) | 84.1–84.9 ns (83.7–87.2) |
+//! | robust f64 | 1092 (1099) | 114–120 ns (114–118) |
+//! | batch of 13, per IMU | 174 (174) | 15.2–18.0 ns (15.5–16.2) |
+//! | batch of 26, per IMU | 170 (170) | 16.1–22.5 ns (15.6–16.3) |
 //!
-//! Ranges are over three (best lap) and two (criterion) runs alternating the code before
-//! and after; "before" is the update before the shared kernel (a single-lane filter whose
-//! nalgebra arithmetic LLVM packed into vectors with more shuffles than arithmetic). The
-//! batch costs 0.3–0.4 of one scalar update per IMU. The scalar textbook update is not
-//! faster in time: one filter's step is a chain of dependent products and normalisations
-//! (about 140 cycles of latency), which packing cannot shorten.
+//! So a garment's IMUs fused in a batch cost 0.37–0.44 of Fusion's C update each, and the
+//! robust mode 1.8 textbook updates. One scalar textbook update is still 1.1 × Fusion's: a
+//! filter's step is a chain of dependent products, two normalisations and a square root
+//! (about 110 cycles of latency: Madgwick's gradient step is longer than Fusion's
+//! complementary correction), which neither packing nor fewer instructions shorten.
+//! Computing the renormalisation's norm beside the gradient's (`‖p − s g‖²` from `‖p‖²`
+//! and `p·g`) measured 44.5 ns, still above Fusion's, and it changes the last bits of
+//! every textbook orientation, so it is not taken.
 
 //! [`broad`] reads BROAD trials and computes the benchmark's error metric, for the example,
 //! the accuracy tests and the bench.
