@@ -6,7 +6,8 @@
 //! a batch of frames per call, as replay runs them (throughput in frames).
 //!
 //! `cargo bench -p mocap-infer --bench infer`. Compare with onnxruntime on the same
-//! files: `.venv/bin/python -m training.bench_onnxruntime`.
+//! files: `.venv/bin/python -m training.bench_onnxruntime`, or both alternating in one run:
+//! `scripts/infer-vs-onnxruntime.sh`.
 
 use std::hint::black_box;
 use std::path::PathBuf;
