@@ -47,6 +47,7 @@ mod canonical;
 mod convert;
 mod dataset;
 mod error;
+mod gather;
 mod model;
 mod skeleton;
 mod spec;

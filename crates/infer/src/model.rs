@@ -8,6 +8,7 @@ use tract_onnx::prelude::*;
 use crate::assemble::check_len;
 use crate::convert::EULER_CONVENTION;
 use crate::error::ModelError;
+use crate::gather;
 use crate::spec::{FeatureSpec, OutputKind};
 
 /// The `metadata_props` keys that `training/export.py` writes and [`OnnxModel`] reads.
@@ -419,6 +420,18 @@ impl OnnxModel {
         output_kind: OutputKind,
         batch: usize,
     ) -> Result<Self, ModelError> {
+        Self::plan(bytes, running, output_kind, batch, true)
+    }
+
+    /// As [`OnnxModel::from_bytes_batched`]; `prepare_gathers` swaps tract's constant-index
+    /// gathers for [`gather::PreparedGather`] (false only to test that it changes nothing).
+    fn plan(
+        bytes: &[u8],
+        running: &FeatureSpec,
+        output_kind: OutputKind,
+        batch: usize,
+        prepare_gathers: bool,
+    ) -> Result<Self, ModelError> {
         let (mut model, metadata) = parse(bytes)?;
         metadata.check(running, output_kind)?;
         let io = metadata.io;
@@ -489,7 +502,10 @@ impl OnnxModel {
                 (io.state_len > 0).then_some(io.state_len),
             ),
         ];
-        let optimised = model.into_optimized().map_err(tract("optimise"))?;
+        let mut optimised = model.into_optimized().map_err(tract("optimise"))?;
+        if prepare_gathers {
+            gather::prepare(&mut optimised).map_err(tract("prepare the gathers of"))?;
+        }
         for (slot, (what, len)) in slots.iter().zip(expected) {
             let Some(expected) = len else { continue };
             let Some(index) = slot else {
@@ -750,6 +766,16 @@ mod tests {
 
     /// Every stateless model the project ships or tests with, and its output kind.
     fn stateless_models() -> Vec<(String, Vec<u8>, OutputKind)> {
+        all_models()
+            .into_iter()
+            .filter(|(_, bytes, _)| {
+                OnnxModel::metadata_from_bytes(bytes).unwrap().io.state_len == 0
+            })
+            .collect()
+    }
+
+    /// Every model the project ships or tests with (recurrent ones too), and its output kind.
+    fn all_models() -> Vec<(String, Vec<u8>, OutputKind)> {
         let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
         let mut files = Vec::new();
         for folder in ["models", "models/paper", "crates/infer/tests/fixtures"] {
@@ -763,15 +789,61 @@ mod tests {
         files.sort();
         files
             .into_iter()
-            .filter_map(|path| {
+            .map(|path| {
                 let bytes = std::fs::read(&path).unwrap();
                 let metadata = OnnxModel::metadata_from_bytes(&bytes).unwrap();
-                (metadata.io.state_len == 0).then(|| {
-                    let name = path.file_name().unwrap().to_string_lossy().into_owned();
-                    (name, bytes, metadata.output_kind)
-                })
+                let name = path.file_name().unwrap().to_string_lossy().into_owned();
+                (name, bytes, metadata.output_kind)
             })
             .collect()
+    }
+
+    #[test]
+    fn prepared_gathers_answer_bit_for_bit_as_tract_own_gather() {
+        let mut prepared_somewhere = 0;
+        for (name, bytes, kind) in all_models() {
+            let metadata = OnnxModel::metadata_from_bytes(&bytes).unwrap();
+            let (spec, io) = (metadata.spec, metadata.io);
+            let batch = if io.state_len == 0 { 5 } else { 1 };
+            let joints = spec.skeleton().joints().len();
+            let mut stock = OnnxModel::plan(&bytes, &spec, kind, batch, false).unwrap();
+            let mut prepared = OnnxModel::plan(&bytes, &spec, kind, batch, true).unwrap();
+            let has = |model: &OnnxModel| {
+                model
+                    .state
+                    .model()
+                    .nodes()
+                    .iter()
+                    .any(|node| node.op_is::<gather::PreparedGather>())
+            };
+            assert!(!has(&stock), "{name}");
+            prepared_somewhere += usize::from(has(&prepared));
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            // Several calls, so a recurrent model's carried state is compared too.
+            for call in 0..4 {
+                let features: Vec<f32> = (0..batch * spec.input_len())
+                    .map(|i| ((i + 977 * call) as f32 * 0.37).sin() * 2.0)
+                    .collect();
+                let baseline: Vec<f32> = (0..batch * joints)
+                    .flat_map(|i| {
+                        let a = ((i + call) as f32 * 0.11).sin() * 0.5;
+                        [a.cos(), a.sin(), 0.0, 0.0]
+                    })
+                    .collect();
+                let baseline = io.baseline_input.then_some(&baseline[..]);
+                let expected = stock.run_with(&features, baseline).unwrap();
+                let (values, gate) = (bits(expected.values), expected.gate.map(bits));
+                let found = prepared.run_with(&features, baseline).unwrap();
+                assert_eq!(bits(found.values), values, "{name}, call {call}");
+                assert_eq!(found.gate.map(bits), gate, "{name}, gate of call {call}");
+            }
+        }
+        // The shipped local networks select their inputs with a gather; the test is void
+        // if none was replaced.
+        assert!(
+            prepared_somewhere >= 4,
+            "{prepared_somewhere} models prepared"
+        );
     }
 
     #[test]
