@@ -20,6 +20,8 @@ use tract_onnx::tract_core::ops::konst::Const;
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub(crate) struct PreparedGather {
     axis: usize,
+    /// The data's length along `axis` the offsets were resolved for.
+    axis_len: usize,
     offsets: Arc<Vec<usize>>,
 }
 
@@ -38,6 +40,11 @@ impl EvalOp for PreparedGather {
         let outer: usize = shape[..self.axis].iter().product();
         let axis_len = shape[self.axis];
         let inner: usize = shape[self.axis + 1..].iter().product();
+        ensure!(
+            axis_len == self.axis_len && inner > 0,
+            "a gather prepared for an axis of {} run on shape {shape:?}",
+            self.axis_len
+        );
         let mut output_shape: TVec<usize> = shape[..self.axis].into();
         output_shape.push(self.offsets.len());
         output_shape.extend(shape[self.axis + 1..].iter().copied());
@@ -74,9 +81,10 @@ impl TypedOp for PreparedGather {
     }
 }
 
-/// Replaces every `Gather` of a plain `f32` tensor by constant indices in `model` (an
-/// optimised plan, whose shapes are concrete) with a [`PreparedGather`]; returns how many.
-pub(crate) fn prepare(model: &mut TypedModel) -> TractResult<usize> {
+/// Replaces every `Gather` of a plain, non-empty `f32` tensor by constant in-range indices
+/// in `model` (an optimised plan, whose shapes are concrete) with a [`PreparedGather`];
+/// any other gather is left to tract. Returns how many were replaced.
+pub(crate) fn prepare(model: &mut TypedModel) -> usize {
     let mut replaced = 0;
     for id in 0..model.nodes().len() {
         let node = model.node(id);
@@ -84,13 +92,16 @@ pub(crate) fn prepare(model: &mut TypedModel) -> TractResult<usize> {
             continue;
         };
         let (data, indices) = (node.inputs[0], node.inputs[1]);
-        let data_fact = model.outlet_fact(data)?;
+        let Ok(data_fact) = model.outlet_fact(data) else {
+            continue;
+        };
         let plain_f32 = data_fact.datum_type == f32::datum_type()
             && data_fact.is_plain()
             && gather.output_type.is_none();
         let Some(axis_len) = data_fact
             .shape
             .as_concrete()
+            .filter(|shape| shape.iter().all(|&d| d > 0))
             .and_then(|shape| shape.get(gather.axis).copied())
         else {
             continue;
@@ -105,25 +116,37 @@ pub(crate) fn prepare(model: &mut TypedModel) -> TractResult<usize> {
         {
             continue;
         }
-        let view = constant.val().try_as_plain_ram()?;
-        let mut offsets = Vec::new();
-        for &index in view.as_slice::<i64>()? {
-            let offset = if index < 0 {
-                index + axis_len as i64
-            } else {
-                index
-            };
-            if !(0..axis_len as i64).contains(&offset) {
-                bail!("a Gather index {index} outside an axis of {axis_len}");
-            }
-            offsets.push(offset as usize);
-        }
+        let Ok(view) = constant.val().try_as_plain_ram() else {
+            continue;
+        };
+        let Ok(indices) = view.as_slice::<i64>() else {
+            continue;
+        };
+        // Negative indices count from the end, as in ONNX; one out of range leaves the
+        // node to tract, which reports it when it runs.
+        let offsets: Option<Vec<usize>> = indices
+            .iter()
+            .map(|&index| {
+                let offset = if index < 0 {
+                    index + axis_len as i64
+                } else {
+                    index
+                };
+                (0..axis_len as i64)
+                    .contains(&offset)
+                    .then_some(offset as usize)
+            })
+            .collect();
+        let Some(offsets) = offsets else {
+            continue;
+        };
         let axis = gather.axis;
         model.node_mut(id).op = Box::new(PreparedGather {
             axis,
+            axis_len,
             offsets: Arc::new(offsets),
         });
         replaced += 1;
     }
-    Ok(replaced)
+    replaced
 }

@@ -504,7 +504,7 @@ impl OnnxModel {
         ];
         let mut optimised = model.into_optimized().map_err(tract("optimise"))?;
         if prepare_gathers {
-            gather::prepare(&mut optimised).map_err(tract("prepare the gathers of"))?;
+            gather::prepare(&mut optimised);
         }
         for (slot, (what, len)) in slots.iter().zip(expected) {
             let Some(expected) = len else { continue };
