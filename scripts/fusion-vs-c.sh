@@ -4,9 +4,10 @@
 # Each line is the fastest and the median lap of 1000 updates (per IMU for the batch).
 #
 # Fusion (MIT, x-io Technologies) is not part of this repository: the script fetches its C
-# source from PyPI (the `imufusion` sdist, pinned) into the target directory, compiles it
-# with scripts/fusion-c/fusion_c_loop.c (gcc -O3 -march=native), and builds the
-# `update_loop` example. Not run by the tests (it needs gcc and the package index).
+# source from PyPI (the `imufusion` sdist, pinned, with the pip of the test venv that
+# `training/setup.sh` makes) into the target directory, compiles it with
+# scripts/fusion-c/fusion_c_loop.c (gcc -O3 -march=native), and builds the `update_loop`
+# example. Not run by the tests (it needs gcc and the package index).
 #
 #   scripts/fusion-vs-c.sh [ROUNDS [UPDATES]]     (default 3 rounds of 3 000 000 updates)
 set -euo pipefail
@@ -15,7 +16,7 @@ rounds=${1:-3}
 updates=${2:-3000000}
 target=${CARGO_TARGET_DIR:-target}
 work="$target/fusion-c"
-python=${MOCAP_PYTHON:-python3}
+python=${MOCAP_PYTHON:-.venv/bin/python}
 slice=tests/fixtures/broad/06_undisturbed_fast_rotation_A_rows10000-12999.csv
 version=1.3.3
 

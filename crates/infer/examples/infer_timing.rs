@@ -15,7 +15,7 @@ use std::time::Instant;
 use mocap_infer::OnnxModel;
 
 fn main() -> ExitCode {
-    let mut args = std::env::args().skip(1).peekable();
+    let mut args = std::env::args().skip(1);
     let mut calls = 20_000usize;
     let mut models = Vec::new();
     while let Some(arg) = args.next() {
