@@ -16,8 +16,9 @@
 //! cargo run --release -p mocap-infer --example precision -- MODEL.onnx [OTHER.onnx ...]
 //! ```
 //!
-//! One frame per call, every input fed the `infer_timing` example's pattern (a sine over
-//! the window, 0.5 elsewhere); the change is in the output's own unit (the shipped models:
+//! One frame per call: the window a sine pattern, every other input 0.5; plans are tract's
+//! stock ones (without the runner's prepared gather, `src/gather.rs`), so the times are
+//! relative to each other. The change is in the output's own unit (the shipped models:
 //! radians of joint rotation), printed also in degrees. The inputs are a pattern, not a
 //! recording, so the change is indicative; a precision worth shipping would then be scored
 //! by `mocapd eval`.

@@ -83,9 +83,8 @@ impl TypedOp for PreparedGather {
 
 /// Replaces every `Gather` of a plain, non-empty `f32` tensor by constant in-range indices
 /// in `model` (an optimised plan, whose shapes are concrete) with a [`PreparedGather`];
-/// any other gather is left to tract. Returns how many were replaced.
-pub(crate) fn prepare(model: &mut TypedModel) -> usize {
-    let mut replaced = 0;
+/// any other gather is left to tract.
+pub(crate) fn prepare(model: &mut TypedModel) {
     for id in 0..model.nodes().len() {
         let node = model.node(id);
         let Some(gather) = node.op_as::<Gather>() else {
@@ -146,7 +145,5 @@ pub(crate) fn prepare(model: &mut TypedModel) -> usize {
             axis_len,
             offsets: Arc::new(offsets),
         });
-        replaced += 1;
     }
-    replaced
 }
