@@ -205,8 +205,12 @@ impl Hub {
             total.clock_resets += c.clock_resets;
             total.frames += c.frames;
             total.frames_uncalibrated += c.frames_uncalibrated;
+            total.idle_pauses += c.idle_pauses;
+            total.frames_skipped_idle += c.frames_skipped_idle;
             total.calibrations += c.calibrations;
             total.calibration_windows_rejected += c.calibration_windows_rejected;
+            total.heading_resets += c.heading_resets;
+            total.heading_resets_refused += c.heading_resets_refused;
             for (node, n) in &c.nodes {
                 total.nodes.insert(node.clone(), *n);
             }

@@ -33,6 +33,15 @@ use crate::settings::PipelineSettings;
 /// (`cargo bench -p mocap-infer --bench infer -- batched`).
 pub const REPLAY_BATCH: usize = 32;
 
+/// How long frames go on after every IMU of a garment has gone missing (its sensor
+/// timeout passed) before the garment's frames pause, ns: two seconds of frames that say
+/// the garment is gone, then none until it reads again. A garment switched off for an
+/// hour costs no 108 000 empty frames live, in its recording or in a replay.
+pub const GARMENT_IDLE_NS: u64 = 2_000_000_000;
+
+/// Longest sensor timeout a pipeline accepts, ms (a minute of silence is not a dropout).
+pub const MAX_SENSOR_TIMEOUT_MS: f64 = 60_000.0;
+
 /// Why a pipeline could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
@@ -75,6 +84,10 @@ pub struct Counters {
     pub frames: u64,
     /// Frames emitted before calibration.
     pub frames_uncalibrated: u64,
+    /// Times the garment fell silent and its frames paused ([`GARMENT_IDLE_NS`]).
+    pub idle_pauses: u64,
+    /// Frames not built while the garment was silent.
+    pub frames_skipped_idle: u64,
     /// Per IMU, frames in which it was missing.
     pub missing_frames: Vec<u64>,
     /// Calibrations completed.
@@ -145,7 +158,11 @@ pub struct Pipeline {
     nodes: BTreeMap<(u16, u8), NodeState>,
     garment: Option<u16>,
     sensors: Vec<SensorTrack>,
+    /// The next frame to build (`None` until the first reading).
     next_frame: Option<u64>,
+    /// Every IMU has been missing for [`GARMENT_IDLE_NS`]: no frame is built until a
+    /// reading arrives.
+    idle: bool,
     first_reading_ns: Option<i128>,
     calibration: Option<Calibration>,
     auto: AutoCalibration,
@@ -184,6 +201,13 @@ impl Pipeline {
                     expected: "a finite number of ms >= 0",
                 });
             }
+        }
+        if settings.sensor_timeout_ms > MAX_SENSOR_TIMEOUT_MS {
+            return Err(PipelineError::Setting {
+                field: "sensor_timeout_ms",
+                value: settings.sensor_timeout_ms,
+                expected: "at most 60000 ms",
+            });
         }
         if !(settings.history_ms.is_finite()
             && settings.history_ms > settings.jitter_delay_ms + settings.hold_ms)
@@ -230,6 +254,7 @@ impl Pipeline {
             nodes: BTreeMap::new(),
             sensors,
             next_frame: None,
+            idle: false,
             first_reading_ns: None,
             calibration: None,
             requests: Vec::new(),
@@ -335,9 +360,16 @@ impl Pipeline {
             .collect()
     }
 
-    /// Frame time of the next frame to be emitted, if any data has arrived.
+    /// Frame number of the next frame to be emitted: `None` before any reading, and while
+    /// the garment is idle (every IMU silent for [`GARMENT_IDLE_NS`]), when no frame is due
+    /// until a reading arrives.
     pub fn next_frame(&self) -> Option<u64> {
-        self.next_frame
+        self.next_frame.filter(|_| !self.idle)
+    }
+
+    /// Whether the garment is idle: its frames paused because every IMU fell silent.
+    pub fn is_idle(&self) -> bool {
+        self.idle
     }
 
     /// Take one datagram received at hub time `receive_ns`. Frames that fell due before it
@@ -412,16 +444,55 @@ impl Pipeline {
     /// Emit every frame due at or before hub time `now_ns`.
     pub fn poll(&mut self, now_ns: u64, out: &mut Vec<FrameOutput>) {
         let delay_ns = (self.settings.jitter_delay_ms * 1e6) as u64;
-        while let Some(frame) = self.next_frame {
+        while let Some(frame) = self.next_frame() {
             let due = frame_time_ns(frame) + delay_ns;
             if due > now_ns {
                 break;
             }
             // Reorder timeouts are judged at the due time, so replays agree with live runs.
             self.expire_all(due);
+            if self.fell_idle(frame) {
+                self.idle = true;
+                self.counters.idle_pauses += 1;
+                break;
+            }
             let (built, awaiting) = self.build_frame(frame, due);
             self.emit(built, awaiting, out);
             self.next_frame = Some(frame + 1);
+        }
+    }
+
+    /// Whether every IMU's newest reading is older than frame `frame` by the sensor
+    /// timeout and [`GARMENT_IDLE_NS`] (judged at the frame time, so replays agree).
+    fn fell_idle(&self, frame: u64) -> bool {
+        let quiet_ns =
+            (self.settings.sensor_timeout_ms * 1e6) as i128 + i128::from(GARMENT_IDLE_NS);
+        let newest = self
+            .sensors
+            .iter()
+            .filter_map(SensorTrack::last_time_ns)
+            .max();
+        newest.is_some_and(|newest| i128::from(frame_time_ns(frame)) - newest > quiet_ns)
+    }
+
+    /// A reading at hub time `time_ns` arrived: the first sets the frame clock going, one
+    /// after an idle pause resumes it (the frames of the silence are skipped, and the
+    /// estimator starts afresh, as its memory of the motion before is stale).
+    fn frames_resume_at(&mut self, time_ns: i128) {
+        let first = first_frame_at_or_after(time_ns.max(0) as u64);
+        match self.next_frame {
+            None => {
+                self.first_reading_ns = Some(time_ns);
+                self.next_frame = Some(first);
+            }
+            Some(paused) if self.idle => {
+                let resume = first.max(paused);
+                self.counters.frames_skipped_idle += resume - paused;
+                self.next_frame = Some(resume);
+                self.idle = false;
+                self.estimator.reset();
+            }
+            Some(_) => {}
         }
     }
 
@@ -447,6 +518,7 @@ impl Pipeline {
             .nodes
             .get_mut(&key)
             .expect("released batches come from a known node");
+        let mut first_fused = None;
         for batch in self.released.drain(..) {
             if node.clock.observe(batch.last_device_us, batch.receive_ns) == ClockEvent::Reset {
                 self.counters.clock_resets += 1;
@@ -458,10 +530,7 @@ impl Pipeline {
                 match self.sensors[imu].push(device_us, time_ns, batch.period_us, raw) {
                     Ok(()) => {
                         self.counters.samples += 1;
-                        if self.first_reading_ns.is_none() {
-                            self.first_reading_ns = Some(time_ns);
-                            self.next_frame = Some(first_frame_at_or_after(time_ns.max(0) as u64));
-                        }
+                        first_fused.get_or_insert(time_ns);
                     }
                     Err(Rejected::OutOfOrder) => self.counters.samples_out_of_order += 1,
                     Err(Rejected::Filter) => self.counters.samples_rejected += 1,
@@ -471,6 +540,9 @@ impl Pipeline {
         self.counters
             .nodes
             .insert(format!("{}/{}", key.0, key.1), node.reorder.counters());
+        if let Some(time_ns) = first_fused {
+            self.frames_resume_at(time_ns);
+        }
     }
 
     /// Carry out the requests due at `frame`, in the order made; returns the calibration a

@@ -95,6 +95,8 @@ struct GarmentFamilies {
     samples: Family<GarmentLabel, Counter>,
     frames: Family<GarmentLabel, Counter>,
     frames_uncalibrated: Family<GarmentLabel, Counter>,
+    idle_pauses: Family<GarmentLabel, Counter>,
+    frames_skipped_idle: Family<GarmentLabel, Counter>,
     calibrations: Family<GarmentLabel, Counter>,
     heading_resets: Family<GarmentLabel, Counter>,
     heading_resets_refused: Family<GarmentLabel, Counter>,
@@ -224,7 +226,7 @@ impl Metrics {
             m.refused.clone(),
         );
         let g = &m.garment;
-        let per_garment: [(&str, &str, &Family<GarmentLabel, Counter>); 12] = [
+        let per_garment: [(&str, &str, &Family<GarmentLabel, Counter>); 14] = [
             (
                 "garment_datagrams",
                 "Datagrams admitted to the garment's pipeline",
@@ -261,6 +263,16 @@ impl Metrics {
                 "frames_uncalibrated",
                 "Frames emitted before calibration",
                 &g.frames_uncalibrated,
+            ),
+            (
+                "idle_pauses",
+                "Times the garment fell silent and its frames paused",
+                &g.idle_pauses,
+            ),
+            (
+                "frames_skipped_idle",
+                "Frames not built while the garment was silent",
+                &g.frames_skipped_idle,
             ),
             ("calibrations", "Calibrations completed", &g.calibrations),
             ("heading_resets", "Heading resets done", &g.heading_resets),
@@ -359,6 +371,8 @@ impl Metrics {
             &g.samples,
             &g.frames,
             &g.frames_uncalibrated,
+            &g.idle_pauses,
+            &g.frames_skipped_idle,
             &g.calibrations,
             &g.heading_resets,
             &g.heading_resets_refused,
@@ -434,6 +448,8 @@ impl Metrics {
             (&g.samples, c.samples),
             (&g.frames, c.frames),
             (&g.frames_uncalibrated, c.frames_uncalibrated),
+            (&g.idle_pauses, c.idle_pauses),
+            (&g.frames_skipped_idle, c.frames_skipped_idle),
             (&g.calibrations, c.calibrations),
             (&g.heading_resets, c.heading_resets),
             (&g.heading_resets_refused, c.heading_resets_refused),

@@ -120,7 +120,11 @@ fn garment_state(
         })
         .collect();
     if missing.len() == skeleton.imu_count() {
-        return Some("no sensor reading (is the garment on and streaming?)".to_owned());
+        return Some(if pipeline.is_idle() {
+            "no sensor reading, frames paused (is the garment on and streaming?)".to_owned()
+        } else {
+            "no sensor reading (is the garment on and streaming?)".to_owned()
+        });
     }
     let (searching, _) = pipeline.calibration_search();
     if pipeline.calibration().is_none() {
@@ -182,6 +186,7 @@ fn garment_document(
         "skeleton": skeleton.name(),
         "state": state,
         "frames": pipeline.counters().frames,
+        "frames_paused": pipeline.is_idle(),
         "estimator": pipeline.estimator_name(),
         "calibrated": pipeline.calibration().is_some(),
         "calibration": {

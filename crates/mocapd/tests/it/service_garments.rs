@@ -102,8 +102,22 @@ fn four_garments_stream_at_once_and_one_garments_junk_touches_no_other() {
     let foreign = std::thread::spawn(move || pace(trial(9, 99, 0.5), target, |b| vec![b]).len());
     let sent: Vec<Vec<Vec<u8>>> = streams.into_iter().map(|s| s.join().unwrap()).collect();
     let foreign_sent = foreign.join().unwrap() as f64;
-    std::thread::sleep(std::time::Duration::from_millis(300));
-    let metrics = get(http, "/metrics").body;
+    // Once every garment has been silent for its sensor timeout and 2 s its frames pause,
+    // so the scrape and the stop summary count the same frames.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    let metrics = loop {
+        let metrics = get(http, "/metrics").body;
+        let paused = (1..=4).all(|id| {
+            metric(
+                &metrics,
+                &format!("mocapd_idle_pauses_total{{garment=\"{id}\"}}"),
+            ) == Some(1.0)
+        });
+        if paused || std::time::Instant::now() > deadline {
+            break metrics;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
     let status = get(http, "/status").json();
     let summary = running.stop();
 
@@ -131,6 +145,11 @@ fn four_garments_stream_at_once_and_one_garments_junk_touches_no_other() {
             counters.frames > 150,
             "garment {id}: {} frames",
             counters.frames
+        );
+        assert_eq!(
+            status["garments"][usize::from(id - 1)]["frames_paused"],
+            true,
+            "garment {id}: silent since its stream ended"
         );
         if id != NOISY {
             assert_eq!(counters.calibrations, 1, "garment {id}");

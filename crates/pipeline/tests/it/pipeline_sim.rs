@@ -5,7 +5,7 @@
 use mocap_kinematics::{ErrorAccumulator, Skeleton};
 use mocap_pipeline::Baseline;
 use mocap_pipeline::{FrameOutput, Pipeline, PipelineSettings};
-use mocap_sim::{Event, Looseness, MotionKind, Simulation, Subject, TrialSpec};
+use mocap_sim::{Event, Fault, Looseness, MotionKind, Simulation, Subject, TrialSpec};
 use nalgebra::UnitQuaternion;
 use std::collections::HashMap;
 
@@ -15,19 +15,24 @@ struct Run {
     pipeline: Pipeline,
 }
 
+/// A pipeline with the default settings and the baseline, for `sim`'s garment.
+fn baseline_pipeline(sim: &Simulation) -> Pipeline {
+    let skeleton = sim.skeleton().clone();
+    Pipeline::new(
+        PipelineSettings::default(),
+        skeleton.clone(),
+        Box::new(Baseline::new(skeleton)),
+    )
+    .unwrap()
+}
+
 fn run(kind: MotionKind, looseness: Looseness, seconds: f64) -> Run {
     let subject = Subject::generate(2, 1);
     let base = Skeleton::default_13();
     let motion = kind.build(&subject, seconds, 13, 5);
     let spec = TrialSpec::new("pipeline", subject, 5, looseness);
     let sim = Simulation::new(spec, &base, motion).unwrap();
-    let skeleton = sim.skeleton().clone();
-    let mut pipeline = Pipeline::new(
-        PipelineSettings::default(),
-        skeleton.clone(),
-        Box::new(Baseline::new(skeleton)),
-    )
-    .unwrap();
+    let mut pipeline = baseline_pipeline(&sim);
     let mut frames = Vec::new();
     let mut truth = HashMap::new();
     let mut last = 0;
@@ -129,4 +134,97 @@ fn baseline_degrades_on_a_loose_garment() {
         loose > 2.0 * tight,
         "loose {loose:.2}° vs tight {tight:.2}°"
     );
+}
+
+/// Every node of the garment silent from 5 s to 9 s of the trial, polled as a live frame
+/// loop would (`poll_every_ns`) or only when datagrams arrive.
+fn silent_garment(poll_every_ns: Option<u64>) -> (Vec<FrameOutput>, Pipeline) {
+    let subject = Subject::generate(2, 1);
+    let motion = MotionKind::ArmSwings.build(&subject, 8.0, 13, 5);
+    let mut spec = TrialSpec::new("idle", subject, 5, Looseness::Loose);
+    spec.faults = (0..16)
+        .map(|node| Fault::Silence {
+            node,
+            start_s: 5.0,
+            end_s: 9.0,
+        })
+        .collect();
+    let sim = Simulation::new(spec, &Skeleton::default_13(), motion).unwrap();
+    let mut pipeline = baseline_pipeline(&sim);
+    let mut frames = Vec::new();
+    let mut polled = None;
+    for event in sim {
+        let Event::Datagram(d) = event else { continue };
+        if let Some(step) = poll_every_ns {
+            let polled = polled.get_or_insert(d.receive_time_ns);
+            while *polled + step < d.receive_time_ns {
+                *polled += step;
+                pipeline.poll(*polled, &mut frames);
+            }
+        }
+        pipeline.push_datagram(&d.bytes, d.receive_time_ns, &mut frames);
+    }
+    (frames, pipeline)
+}
+
+#[test]
+fn a_silent_garment_pauses_its_frames_and_resumes_at_its_next_reading() {
+    let (frames, pipeline) = silent_garment(None);
+    let numbers: Vec<u64> = frames.iter().map(|f| f.joints.frame).collect();
+    let gaps: Vec<(u64, u64)> = numbers
+        .windows(2)
+        .filter(|w| w[1] != w[0] + 1)
+        .map(|w| (w[0], w[1]))
+        .collect();
+    assert_eq!(gaps.len(), 1, "one pause: {gaps:?}");
+    let (last_before, first_after) = gaps[0];
+    let start = frames[0].joints.time_ns as f64 * 1e-9;
+    let at = |frame: u64| frame as f64 / 30.0 - start;
+    // Silent from 5 s: 250 ms of sensor timeout and 2 s of frames with every IMU missing.
+    assert!(
+        (7.1..7.4).contains(&at(last_before)),
+        "last frame {:.3} s",
+        at(last_before)
+    );
+    assert!(
+        (8.9..9.1).contains(&at(first_after)),
+        "resumed {:.3} s",
+        at(first_after)
+    );
+    let before = frames
+        .iter()
+        .find(|f| f.joints.frame == last_before)
+        .unwrap();
+    assert!(before.sensors.iter().all(Option::is_none));
+    let counters = pipeline.counters();
+    assert_eq!(counters.idle_pauses, 1);
+    assert_eq!(counters.frames_skipped_idle, first_after - last_before - 1);
+    assert_eq!(counters.frames, numbers.len() as u64);
+    // The frames after the pause are as good as before it: every joint valid again.
+    let resumed = frames
+        .iter()
+        .position(|f| f.joints.frame == first_after)
+        .unwrap();
+    assert!(
+        frames[resumed + 10..]
+            .iter()
+            .all(|f| f.joints.joints.iter().all(|j| j.valid))
+    );
+}
+
+#[test]
+fn the_pause_is_the_same_whenever_the_caller_polls() {
+    let key = |frames: &[FrameOutput]| -> Vec<String> {
+        frames
+            .iter()
+            .map(|f| serde_json::to_string(&f.joints).unwrap())
+            .collect()
+    };
+    let (on_datagrams, _) = silent_garment(None);
+    let (every_5_ms, pipeline) = silent_garment(Some(5_000_000));
+    assert!(
+        pipeline.next_frame().is_some(),
+        "streaming again at the end"
+    );
+    assert_eq!(key(&on_datagrams), key(&every_5_ms));
 }

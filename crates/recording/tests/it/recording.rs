@@ -505,3 +505,30 @@ fn records_a_reader_does_not_use_are_not_parsed() {
     );
     assert_eq!(reader.messages(None).unwrap().count(), 0);
 }
+
+#[test]
+fn a_recording_whose_clock_jumps_by_hours_replays_in_bounded_frames() {
+    // Found by the recording_reader fuzz target: a mutation of the simulated seed recording
+    // with one good datagram and, 3.9 hours of hub time later, a malformed one. Replay once
+    // built every frame due up to the second (416 545 of them, 2.3 GB) before writing any.
+    // The garment falls silent after its one reading, so its frames now pause once its
+    // sensors have timed out (250 ms) and 2 s more passed, as they would live.
+    let path = mocap_testdata::workspace_root()
+        .join("crates/recording/tests/fixtures/fuzz/clock_jump_of_hours.mcap");
+    let input = mocap_recording::replay::ReplayInput::open(&path).unwrap();
+    let skeleton = input.skeleton.clone();
+    let summary = mocap_recording::replay::replay_to_file(
+        &input,
+        move || Box::new(mocap_pipeline::Baseline::new(skeleton.clone())),
+        None,
+        false,
+        |_| {},
+    )
+    .unwrap();
+    assert!(summary.recorded_s > 3600.0, "{}", summary.recorded_s);
+    assert_eq!(summary.datagrams, 2);
+    assert_eq!(summary.counters.malformed.get("magic"), Some(&1));
+    assert_eq!(summary.counters.idle_pauses, 1, "{:?}", summary.counters);
+    // 2.25 s of frames at 30 fps after the reading, then none.
+    assert!((66..=70).contains(&summary.frames), "{}", summary.frames);
+}
