@@ -91,8 +91,9 @@ pub fn replay_with_truth<E>(
     let mut pending: VecDeque<FrameOutput> = VecDeque::new();
     let mut emitted = Vec::new();
     let mut last_receive = None;
-    // A stateless network answers a batch of frames per run, each as it would alone.
-    pipeline.batch_estimates(REPLAY_BATCH);
+    // A stateless network answers a batch of frames per run, each as it would alone; one
+    // lane, as the evaluation already replays one trial per core.
+    pipeline.batch_estimates(REPLAY_BATCH, 1);
     let mut release = |pending: &mut VecDeque<FrameOutput>,
                        truth: &mut BTreeMap<u64, JointTruth>,
                        latest_truth: Option<u64>,

@@ -11,7 +11,8 @@
 //! - `replay/*`: a whole 60 s trial (3 s T-pose included) replayed through a fresh pipeline
 //!   as fast as it goes, no I/O: frames per second (criterion's "elem/s") and × real time;
 //!   `replay/*/batched` with a stateless network answering `REPLAY_BATCH` frames per run,
-//!   as `mocapd replay` and the evaluation run it (the same frames).
+//!   as the evaluation runs it (the same frames), and `replay/*/batched_N_lanes` with each
+//!   run split over one thread per core, as `mocapd replay` runs it.
 //!
 //! ```text
 //! cargo bench -p mocap-pipeline --bench pipeline
@@ -42,7 +43,7 @@ use hdrhistogram::Histogram;
 use mocap_kinematics::Skeleton;
 use mocap_pipeline::{
     Estimator, EstimatorKind, FRAME_RATE_HZ, FrameOutput, ModelBytes, Pipeline, PipelineSettings,
-    REPLAY_BATCH, first_frame_at_or_after, frame_time_ns, learned,
+    REPLAY_BATCH, first_frame_at_or_after, frame_time_ns, learned, replay_lanes,
 };
 use mocap_sim::motion::CALIBRATION_HOLD_S;
 use mocap_sim::{Event, Looseness, MotionKind, Simulation, Subject, TrialSpec};
@@ -358,10 +359,16 @@ fn replay(c: &mut Criterion, trials: &[Trial], cases: &[(&str, Vec<Option<Estima
         .sample_size(10)
         .measurement_time(Duration::from_secs(10));
     for (estimator, choices) in cases {
-        for ((trial, choice), batch) in trials
+        // One frame per run; REPLAY_BATCH per run on this thread; and split over one lane
+        // per core, as `mocapd replay` runs it.
+        let mut batchings = vec![(1, 1), (REPLAY_BATCH, 1)];
+        if replay_lanes() > 1 {
+            batchings.push((REPLAY_BATCH, replay_lanes()));
+        }
+        for ((trial, choice), &(batch, lanes)) in trials
             .iter()
             .zip(choices)
-            .flat_map(|tc| [(tc, 1), (tc, REPLAY_BATCH)])
+            .flat_map(|tc| batchings.iter().map(move |b| (tc, b)))
         {
             let Some(choice) = choice else { continue };
             let mut out = Vec::new();
@@ -381,10 +388,10 @@ fn replay(c: &mut Criterion, trials: &[Trial], cases: &[(&str, Vec<Option<Estima
             };
             let pipeline = |batch| {
                 let mut pipeline = choice.pipeline(trial);
-                pipeline.batch_estimates(batch);
+                pipeline.batch_estimates(batch, lanes);
                 pipeline
             };
-            if batch > 1 && pipeline(batch).batch_estimates(batch) == 1 {
+            if batch > 1 && pipeline(batch).batch_estimates(batch, lanes) == 1 {
                 continue; // the baseline: nothing to batch
             }
             let frames = run(&mut pipeline(batch), &mut out);
@@ -392,7 +399,8 @@ fn replay(c: &mut Criterion, trials: &[Trial], cases: &[(&str, Vec<Option<Estima
             let mut replays = Vec::new();
             let id = match batch {
                 1 => format!("{}/{estimator}", trial.name),
-                _ => format!("{}/{estimator}/batched", trial.name),
+                _ if lanes == 1 => format!("{}/{estimator}/batched", trial.name),
+                _ => format!("{}/{estimator}/batched_{lanes}_lanes", trial.name),
             };
             group.bench_function(&id, |b| {
                 b.iter_custom(|iters| {

@@ -58,7 +58,10 @@ pub use frame::{
 };
 pub use hub::{GarmentFactory, Hub, HubCounters};
 pub use output::{JointAngle, JointFrame};
-pub use pipeline::{Counters, FrameOutput, Pipeline, PipelineError, REPLAY_BATCH, Request};
+pub use pipeline::{
+    Counters, FrameOutput, MAX_REPLAY_LANES, Pipeline, PipelineError, REPLAY_BATCH, Request,
+    replay_lanes,
+};
 pub use settings::{
     EstimatorRecord, PipelineSettings, PipelineSettingsRecord, SettingsRecordError,
 };

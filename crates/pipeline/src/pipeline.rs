@@ -33,6 +33,16 @@ use crate::settings::PipelineSettings;
 /// (`cargo bench -p mocap-infer --bench infer -- batched`).
 pub const REPLAY_BATCH: usize = 32;
 
+/// Most threads a replay splits a batched network run over ([`Pipeline::batch_estimates`]):
+/// past 4 each thread's share of a [`REPLAY_BATCH`] run is too small to repay waking it.
+pub const MAX_REPLAY_LANES: usize = 4;
+
+/// Threads a replay of one recording splits a batched network run over: one per core, at
+/// most [`MAX_REPLAY_LANES`].
+pub fn replay_lanes() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get().min(MAX_REPLAY_LANES))
+}
+
 /// How long frames go on after every IMU of a garment has gone missing (its sensor
 /// timeout passed) before the garment's frames pause, ns: two seconds of frames that say
 /// the garment is gone, then none until it reads again. A garment switched off for an
@@ -270,12 +280,14 @@ impl Pipeline {
     }
 
     /// Replay and evaluation: let the estimator answer up to `frames` frames per network
-    /// run ([`Estimator::batch_frames`]; a stateless network only). Frames then come out in
-    /// batches, each frame exactly as it would one at a time; [`Pipeline::flush`] hands out
-    /// the last ones. Returns the frames per run granted (1: unbatched). Call it before the
-    /// first datagram; the live service never does (a held frame waits).
-    pub fn batch_estimates(&mut self, frames: usize) -> usize {
-        self.batch = self.estimator.batch_frames(frames);
+    /// run, split over up to `lanes` threads ([`Estimator::batch_frames`]; a stateless
+    /// network only; one lane where the caller already runs a pipeline per core). Frames
+    /// then come out in batches, each frame exactly as it would one at a time;
+    /// [`Pipeline::flush`] hands out the last ones. Returns the frames per run granted (1:
+    /// unbatched). Call it before the first datagram; the live service never does (a held
+    /// frame waits).
+    pub fn batch_estimates(&mut self, frames: usize, lanes: usize) -> usize {
+        self.batch = self.estimator.batch_frames(frames, lanes);
         self.batch
     }
 

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use mocap_kinematics::Skeleton;
 use mocap_pipeline::{
     Baseline, Counters, Estimator, EstimatorRecord, FrameOutput, Hub, Pipeline, PipelineSettings,
-    PipelineSettingsRecord, REPLAY_BATCH, Request,
+    PipelineSettingsRecord, REPLAY_BATCH, Request, replay_lanes,
 };
 use serde::{Deserialize, Serialize};
 
@@ -98,6 +98,9 @@ pub struct ReplayInput {
     /// default; 1 answers each frame as it comes, as the live run did). Any value gives the
     /// same replay, byte for byte.
     pub batch: usize,
+    /// Threads a batch's network run is split over ([`replay_lanes`] by default: one per
+    /// core, at most [`mocap_pipeline::MAX_REPLAY_LANES`]). Any value gives the same replay, byte for byte.
+    pub lanes: usize,
 }
 
 impl ReplayInput {
@@ -135,6 +138,7 @@ impl ReplayInput {
             settings,
             estimator,
             batch: REPLAY_BATCH,
+            lanes: replay_lanes(),
         })
     }
 
@@ -166,7 +170,7 @@ impl ReplayInput {
         )?;
         let (settings, skeleton) = (self.settings.clone(), self.skeleton.clone());
         let requests = self.requests()?;
-        let batch = self.batch;
+        let (batch, lanes) = (self.batch, self.lanes);
         let mut hub = Hub::new(move |garment_id: u16| {
             if settings.garment_id.is_some_and(|only| only != garment_id) {
                 return None;
@@ -177,7 +181,7 @@ impl ReplayInput {
             };
             let mut pipeline = Pipeline::new(settings, skeleton.clone(), estimator()).ok()?;
             // A stateless network answers a batch of frames per run, each as it would alone.
-            pipeline.batch_estimates(batch);
+            pipeline.batch_estimates(batch, lanes);
             // Each request takes effect at the frame it did live, wherever the replay is then.
             for request in requests.iter().filter(|r| r.garment == garment_id) {
                 pipeline.schedule(request.frame, request.request);

@@ -216,13 +216,41 @@ struct LearnedCore {
 
 /// Frames held for one run of the batched plan (replay and evaluation of a stateless model).
 struct FrameBatch {
-    model: OnnxModel,
+    /// The batched plans, each answering `rows_per_lane` consecutive rows; more than one
+    /// run side by side on their own threads.
+    lanes: Vec<Lane>,
+    rows_per_lane: usize,
     /// One window per row, rows in the order held.
     features: Vec<f32>,
     /// One baseline per row (empty when the model reads none).
     baseline: Vec<f32>,
     held: Vec<HeldFrame>,
     rows: usize,
+}
+
+/// One batched plan of a [`FrameBatch`] and what its last run answered.
+struct Lane {
+    model: OnnxModel,
+    values: Vec<f32>,
+    gate: Vec<f32>,
+    ran: bool,
+}
+
+impl Lane {
+    /// Runs the plan on its rows and keeps the answers.
+    fn run(&mut self, features: &[f32], baseline: Option<&[f32]>) {
+        self.ran = match self.model.run_with(features, baseline) {
+            Ok(outputs) => {
+                self.values.clear();
+                self.values.extend_from_slice(outputs.values);
+                self.gate.clear();
+                self.gate
+                    .extend_from_slice(outputs.gate.unwrap_or_default());
+                true
+            }
+            Err(_) => false,
+        };
+    }
 }
 
 /// One held frame: its input, and what [`LearnedCore::prepare`] left for its answer.
@@ -401,31 +429,57 @@ impl LearnedCore {
         }
     }
 
-    /// Replay: plan a copy of the model for `frames` frames per run, if it is stateless, and
-    /// hold frames from now on. Returns the frames held per run (1: no batching).
-    fn batch_frames(&mut self, frames: usize) -> usize {
+    /// Replay: plan copies of the model for `frames` frames per run, split over up to
+    /// `lanes` threads, if it is stateless, and hold frames from now on. Returns the frames
+    /// held per run (1: no batching).
+    fn batch_frames(&mut self, frames: usize, lanes: usize) -> usize {
         let io = self.model.io();
         if frames <= 1 || io.state_len > 0 {
             self.batch = None;
             return 1;
         }
+        let rows_per_lane = frames.div_ceil(lanes.clamp(1, frames));
+        let lanes = frames.div_ceil(rows_per_lane);
         let kind = self.model.metadata().output_kind;
-        let Ok(mut model) =
-            OnnxModel::from_bytes_batched(&self.model_bytes, self.features.spec(), kind, frames)
-        else {
-            // The batch-1 plan loaded; a batched plan that does not is served one frame at
-            // a time, with the same answers.
-            return 1;
-        };
         let input_len = self.features.spec().input_len();
         let baseline_len = self.baseline_input.len();
-        if !same_answers(&mut self.model, &mut model, frames, input_len, baseline_len) {
-            // tract picked kernels for the batched shapes that round differently on this
-            // CPU: one frame at a time keeps replay equal to the live run.
-            return 1;
+        let mut planned = Vec::with_capacity(lanes);
+        for _ in 0..lanes {
+            let Ok(mut model) = OnnxModel::from_bytes_batched(
+                &self.model_bytes,
+                self.features.spec(),
+                kind,
+                rows_per_lane,
+            ) else {
+                // The batch-1 plan loaded; a batched plan that does not is served one frame
+                // at a time, with the same answers.
+                return 1;
+            };
+            if planned.is_empty()
+                && !same_answers(
+                    &mut self.model,
+                    &mut model,
+                    rows_per_lane,
+                    input_len,
+                    baseline_len,
+                )
+            {
+                // tract picked kernels for the batched shapes that round differently on
+                // this CPU: one frame at a time keeps replay equal to the live run. (The
+                // other lanes are the same plan on the same CPU.)
+                return 1;
+            }
+            planned.push(Lane {
+                model,
+                values: Vec::new(),
+                gate: Vec::new(),
+                ran: false,
+            });
         }
+        let frames = lanes * rows_per_lane;
         self.batch = Some(FrameBatch {
-            model,
+            lanes: planned,
+            rows_per_lane,
             features: vec![0.0; frames * input_len],
             baseline: vec![0.0; frames * baseline_len],
             held: Vec::with_capacity(frames),
@@ -475,22 +529,42 @@ impl LearnedCore {
             return Vec::new();
         };
         let mut held = std::mem::take(&mut batch.held);
-        if batch.rows > 0 {
-            // Rows past `rows` hold earlier frames' values: run, never read.
-            let baseline = (!batch.baseline.is_empty()).then_some(&batch.baseline[..]);
-            match batch.model.run_with(&batch.features, baseline) {
-                Ok(outputs) => {
-                    let (n, g) = (self.outputs.len(), self.gate.len());
-                    for frame in &mut held {
-                        let Some(row) = frame.row else { continue };
-                        frame.outputs = outputs.values[row * n..(row + 1) * n].to_vec();
-                        frame.gate = outputs
-                            .gate
-                            .map_or(Vec::new(), |gate| gate[row * g..(row + 1) * g].to_vec());
-                        frame.ran = true;
-                    }
+        // Lanes past the held rows sit out; rows past `rows` in the last lane that runs
+        // hold earlier frames' values: run, never read.
+        let per_lane = batch.rows_per_lane;
+        let used = batch.rows.div_ceil(per_lane);
+        let features = batch
+            .features
+            .chunks(per_lane * self.features.spec().input_len());
+        let baseline_len = self.baseline_input.len();
+        let baselines = (0..used).map(|lane| {
+            (baseline_len > 0).then(|| {
+                &batch.baseline[lane * per_lane * baseline_len..][..per_lane * baseline_len]
+            })
+        });
+        let mut work = batch.lanes[..used].iter_mut().zip(features).zip(baselines);
+        if let Some(((first, features), baseline)) = work.next() {
+            std::thread::scope(|scope| {
+                for ((lane, features), baseline) in work {
+                    scope.spawn(move || lane.run(features, baseline));
                 }
-                Err(_) => self.inference_failures += batch.rows as u64,
+                first.run(features, baseline);
+            });
+        }
+        let (n, g) = (self.outputs.len(), self.gate.len());
+        for frame in &mut held {
+            let Some(row) = frame.row else { continue };
+            let (lane, row) = (&batch.lanes[row / per_lane], row % per_lane);
+            if lane.ran {
+                frame.outputs = lane.values[row * n..(row + 1) * n].to_vec();
+                frame.gate = if g > 0 {
+                    lane.gate[row * g..(row + 1) * g].to_vec()
+                } else {
+                    Vec::new()
+                };
+                frame.ran = true;
+            } else {
+                self.inference_failures += 1;
             }
         }
         batch.rows = 0;
@@ -630,8 +704,8 @@ impl<L: Learned> Estimator for L {
         }
     }
 
-    fn batch_frames(&mut self, frames: usize) -> usize {
-        self.core().batch_frames(frames)
+    fn batch_frames(&mut self, frames: usize, lanes: usize) -> usize {
+        self.core().batch_frames(frames, lanes)
     }
 
     fn as_batched(&mut self) -> Option<&mut dyn BatchedEstimator> {

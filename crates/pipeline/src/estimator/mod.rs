@@ -20,13 +20,14 @@ pub trait Estimator: Send {
     fn estimate(&mut self, input: &EstimatorInput<'_>, out: &mut [JointEstimate]);
     /// Forget temporal state (a new calibration or a gap in the data).
     fn reset(&mut self) {}
-    /// Replay and evaluation: answer up to `frames` frames per network run, the same
-    /// answers bit for bit. Returns the frames held per run: 1 (the default, and any
-    /// estimator whose network carries state from frame to frame) keeps
-    /// [`Estimator::estimate`]; more makes the estimator a [`BatchedEstimator`] from now on
-    /// ([`Estimator::as_batched`]). The live service never asks: a held frame waits.
-    fn batch_frames(&mut self, frames: usize) -> usize {
-        let _ = frames;
+    /// Replay and evaluation: answer up to `frames` frames per network run, split over up
+    /// to `lanes` threads running side by side, the same answers bit for bit. Returns the
+    /// frames held per run: 1 (the default, and any estimator whose network carries state
+    /// from frame to frame) keeps [`Estimator::estimate`]; more makes the estimator a
+    /// [`BatchedEstimator`] from now on ([`Estimator::as_batched`]). The live service never
+    /// asks: a held frame waits.
+    fn batch_frames(&mut self, frames: usize, lanes: usize) -> usize {
+        let _ = (frames, lanes);
         1
     }
     /// The estimator's batched side, once [`Estimator::batch_frames`] gave more than 1.

@@ -9,17 +9,18 @@ use mocap_kinematics::Skeleton;
 use mocap_pipeline::{Estimator, FrameOutput, Pipeline, PipelineSettings};
 use mocap_sim::{Event, Fault, MotionKind};
 
-/// Every frame of `events` through a pipeline batching `batch` frames per run, and the
-/// batch the estimator granted.
+/// Every frame of `events` through a pipeline batching `batch` frames per run over `lanes`
+/// threads, and the batch the estimator granted.
 fn frames(
     events: &[Event],
     estimator: Box<dyn Estimator>,
     skeleton: &Skeleton,
     batch: usize,
+    lanes: usize,
 ) -> (Vec<FrameOutput>, usize) {
     let mut pipeline =
         Pipeline::new(PipelineSettings::default(), skeleton.clone(), estimator).unwrap();
-    let granted = pipeline.batch_estimates(batch);
+    let granted = pipeline.batch_estimates(batch, lanes);
     let mut out = Vec::new();
     let mut last = 0;
     for event in events {
@@ -59,7 +60,7 @@ fn batched_frames_are_the_frames_one_at_a_time_bit_for_bit() {
                 _ => Box::new(learned_support::load_hybrid(&path, &skeleton).unwrap()),
             }
         };
-        let (single, granted) = frames(&events, build(), &skeleton, 1);
+        let (single, granted) = frames(&events, build(), &skeleton, 1, 1);
         assert_eq!(granted, 1);
         let calibrated = single.iter().filter(|f| f.joints.calibrated).count();
         assert!(
@@ -82,15 +83,18 @@ fn batched_frames_are_the_frames_one_at_a_time_bit_for_bit() {
         );
         let fallbacks = joints(|j| j.fallback);
         assert!(fallbacks > 0, "{}: nothing fell back", path.display());
-        for batch in [7, 32] {
-            let (batched, granted) = frames(&events, build(), &skeleton, batch);
-            assert_eq!(granted, batch, "{}", path.display());
+        // (frames, lanes) asked → frames granted: each lane runs ⌈frames / lanes⌉ rows.
+        for (batch, lanes, granted_as) in
+            [(7, 1, 7), (32, 1, 32), (32, 2, 32), (7, 2, 8), (9, 3, 9)]
+        {
+            let (batched, granted) = frames(&events, build(), &skeleton, batch, lanes);
+            assert_eq!(granted, granted_as, "{}", path.display());
             assert_eq!(batched.len(), single.len());
             for (a, b) in single.iter().zip(&batched) {
                 assert_eq!(
                     a.joints.to_json(),
                     b.joints.to_json(),
-                    "{} batch {batch} frame {}",
+                    "{} batch {batch} × {lanes} frame {}",
                     path.display(),
                     a.joints.frame
                 );
@@ -106,7 +110,13 @@ fn the_baseline_is_never_batched() {
     let sim = simulation(MotionKind::ArmSwings, 2, 1.0, 5, Vec::new());
     let skeleton = sim.skeleton().clone();
     let events: Vec<Event> = sim.collect();
-    let (frames, granted) = frames(&events, learned_support::baseline(&skeleton), &skeleton, 32);
+    let (frames, granted) = frames(
+        &events,
+        learned_support::baseline(&skeleton),
+        &skeleton,
+        32,
+        2,
+    );
     assert_eq!(granted, 1);
     assert!(!frames.is_empty());
 }

@@ -186,9 +186,17 @@ fn a_batched_learned_replay_writes_the_same_file_as_one_frame_at_a_time() {
     ] {
         let bytes = std::fs::read(models.join(file)).unwrap();
         let mut written = Vec::new();
-        for batch in [1, 5, mocap_pipeline::REPLAY_BATCH] {
+        // (frames per run, threads it is split over)
+        let batchings = [
+            (1, 1),
+            (5, 1),
+            (mocap_pipeline::REPLAY_BATCH, 1),
+            (mocap_pipeline::REPLAY_BATCH, 3),
+        ];
+        for (batch, lanes) in batchings {
             let mut input = ReplayInput::open(&mocap_testdata::fixture(LIVE_GOLDEN)).unwrap();
             input.batch = batch;
+            input.lanes = lanes;
             let skeleton = input.skeleton.clone();
             let bytes = bytes.clone();
             let estimator = move || -> Box<dyn mocap_pipeline::Estimator> {
@@ -203,7 +211,7 @@ fn a_batched_learned_replay_writes_the_same_file_as_one_frame_at_a_time() {
                     _ => Box::new(mocap_pipeline::Hybrid::from_model(model, &skeleton).unwrap()),
                 }
             };
-            let out = dir.join(format!("{kind}_{batch}.mcap"));
+            let out = dir.join(format!("{kind}_{batch}_{lanes}.mcap"));
             let mut answered = 0;
             mocap_recording::replay::replay_to_file(&input, estimator, Some(&out), false, |f| {
                 answered += f
@@ -217,13 +225,11 @@ fn a_batched_learned_replay_writes_the_same_file_as_one_frame_at_a_time() {
             assert!(answered > 200, "{kind}: {answered} joints from the network");
             written.push(std::fs::read(&out).unwrap());
         }
-        assert!(
-            written[0] == written[1],
-            "{kind}: batch 5 wrote another file"
-        );
-        assert!(
-            written[0] == written[2],
-            "{kind}: batch 32 wrote another file"
-        );
+        for (file, (batch, lanes)) in written.iter().zip(batchings).skip(1) {
+            assert!(
+                *file == written[0],
+                "{kind}: batch {batch} over {lanes} threads wrote another file"
+            );
+        }
     }
 }
