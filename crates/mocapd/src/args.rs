@@ -185,6 +185,10 @@ pub struct ReplayArgs {
     /// Write the replayed joint angles as JSON lines on stdout.
     #[arg(long)]
     pub jsonl: bool,
+    /// Threads a learned network runs on [default: the number of cores, at most 4]; any
+    /// number replays the same bytes.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub jobs: Option<u16>,
     /// The estimator (default: the recorded configuration's).
     #[command(flatten)]
     pub estimator: EstimatorArgs,

@@ -44,8 +44,12 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 /// Replay a recording.
 pub fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     let mut input = ReplayInput::open(&args.input)?;
+    if let Some(jobs) = args.jobs {
+        input.lanes = usize::from(jobs);
+        input.batch = mocap_pipeline::replay_batch(input.lanes);
+    }
     if args.realtime {
-        // Paced like the live run, frames leave as they did live, not 32 at a time.
+        // Paced like the live run, frames leave as they did live, not in batches.
         input.batch = 1;
     }
     // Every garment gets its own estimator; the first is built here, so a missing or

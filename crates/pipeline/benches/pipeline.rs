@@ -11,8 +11,9 @@
 //! - `replay/*`: a whole 60 s trial (3 s T-pose included) replayed through a fresh pipeline
 //!   as fast as it goes, no I/O: frames per second (criterion's "elem/s") and × real time;
 //!   `replay/*/batched` with a stateless network answering `REPLAY_BATCH` frames per run,
-//!   as the evaluation runs it (the same frames), and `replay/*/batched_N_lanes` with each
-//!   run split over one thread per core, as `mocapd replay` runs it.
+//!   as the evaluation runs it (the same frames), and `replay/*/batched_N_lanes` with the
+//!   network's runs shared with a helper thread per further core, as `mocapd replay` runs
+//!   it (`replay_batch(N)` frames per release).
 //!
 //! ```text
 //! cargo bench -p mocap-pipeline --bench pipeline
@@ -43,7 +44,7 @@ use hdrhistogram::Histogram;
 use mocap_kinematics::Skeleton;
 use mocap_pipeline::{
     Estimator, EstimatorKind, FRAME_RATE_HZ, FrameOutput, ModelBytes, Pipeline, PipelineSettings,
-    REPLAY_BATCH, first_frame_at_or_after, frame_time_ns, learned, replay_lanes,
+    REPLAY_BATCH, first_frame_at_or_after, frame_time_ns, learned, replay_batch, replay_lanes,
 };
 use mocap_sim::motion::CALIBRATION_HOLD_S;
 use mocap_sim::{Event, Looseness, MotionKind, Simulation, Subject, TrialSpec};
@@ -359,11 +360,11 @@ fn replay(c: &mut Criterion, trials: &[Trial], cases: &[(&str, Vec<Option<Estima
         .sample_size(10)
         .measurement_time(Duration::from_secs(10));
     for (estimator, choices) in cases {
-        // One frame per run; REPLAY_BATCH per run on this thread; and split over one lane
-        // per core, as `mocapd replay` runs it.
+        // One frame per run; REPLAY_BATCH per run on this thread, as the evaluation runs
+        // it; and shared with a helper thread per further core, as `mocapd replay` runs it.
         let mut batchings = vec![(1, 1), (REPLAY_BATCH, 1)];
         if replay_lanes() > 1 {
-            batchings.push((REPLAY_BATCH, replay_lanes()));
+            batchings.push((replay_batch(replay_lanes()), replay_lanes()));
         }
         for ((trial, choice), &(batch, lanes)) in trials
             .iter()

@@ -60,7 +60,7 @@ pub use hub::{GarmentFactory, Hub, HubCounters};
 pub use output::{JointAngle, JointFrame};
 pub use pipeline::{
     Counters, FrameOutput, MAX_REPLAY_LANES, Pipeline, PipelineError, REPLAY_BATCH, Request,
-    replay_lanes,
+    SHARED_REPLAY_BATCH, replay_batch, replay_lanes,
 };
 pub use settings::{
     EstimatorRecord, PipelineSettings, PipelineSettingsRecord, SettingsRecordError,

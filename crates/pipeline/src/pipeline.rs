@@ -33,14 +33,29 @@ use crate::settings::PipelineSettings;
 /// (`cargo bench -p mocap-infer --bench infer -- batched`).
 pub const REPLAY_BATCH: usize = 32;
 
-/// Most threads a replay splits a batched network run over ([`Pipeline::batch_estimates`]):
-/// past 4 each thread's share of a [`REPLAY_BATCH`] run is too small to repay waking it.
+/// Most threads a replay of one recording runs its network on ([`Pipeline::batch_estimates`]).
 pub const MAX_REPLAY_LANES: usize = 4;
 
-/// Threads a replay of one recording splits a batched network run over: one per core, at
-/// most [`MAX_REPLAY_LANES`].
+/// Frames held per release when helper threads share the network's runs: each release
+/// waits for the last chunk in flight, so the fewer releases the less the cores idle (on 2
+/// cores, e2e / hybrid: 826× / 793× real time at 32 frames, 1007× / 923× at 128, 1040× /
+/// 965× at 256; `cargo bench -p mocap-pipeline --bench pipeline -- replay/`).
+pub const SHARED_REPLAY_BATCH: usize = 256;
+
+/// Threads a replay of one recording runs its network on: one per core, at most
+/// [`MAX_REPLAY_LANES`].
 pub fn replay_lanes() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get().min(MAX_REPLAY_LANES))
+}
+
+/// Frames a replay holds per release on `lanes` threads: [`REPLAY_BATCH`] alone,
+/// [`SHARED_REPLAY_BATCH`] with helpers.
+pub fn replay_batch(lanes: usize) -> usize {
+    if lanes > 1 {
+        SHARED_REPLAY_BATCH
+    } else {
+        REPLAY_BATCH
+    }
 }
 
 /// How long frames go on after every IMU of a garment has gone missing (its sensor
@@ -279,13 +294,13 @@ impl Pipeline {
         })
     }
 
-    /// Replay and evaluation: let the estimator answer up to `frames` frames per network
-    /// run, split over up to `lanes` threads ([`Estimator::batch_frames`]; a stateless
-    /// network only; one lane where the caller already runs a pipeline per core). Frames
-    /// then come out in batches, each frame exactly as it would one at a time;
-    /// [`Pipeline::flush`] hands out the last ones. Returns the frames per run granted (1:
-    /// unbatched). Call it before the first datagram; the live service never does (a held
-    /// frame waits).
+    /// Replay and evaluation: let the estimator hold `frames` frames and answer them
+    /// together, its network running on this thread and `lanes - 1` helper threads
+    /// ([`Estimator::batch_frames`]; a stateless network only; one lane where the caller
+    /// already runs a pipeline per core). Frames then come out in batches, each frame
+    /// exactly as it would one at a time; [`Pipeline::flush`] hands out the last ones.
+    /// Returns the frames per release granted (1: unbatched). Call it before the first
+    /// datagram; the live service never does (a held frame waits).
     pub fn batch_estimates(&mut self, frames: usize, lanes: usize) -> usize {
         self.batch = self.estimator.batch_frames(frames, lanes);
         self.batch

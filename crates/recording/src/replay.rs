@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use mocap_kinematics::Skeleton;
 use mocap_pipeline::{
     Baseline, Counters, Estimator, EstimatorRecord, FrameOutput, Hub, Pipeline, PipelineSettings,
-    PipelineSettingsRecord, REPLAY_BATCH, Request, replay_lanes,
+    PipelineSettingsRecord, Request, replay_batch, replay_lanes,
 };
 use serde::{Deserialize, Serialize};
 
@@ -94,12 +94,13 @@ pub struct ReplayInput {
     pub settings: PipelineSettings,
     /// The estimator the live run used, if the recording says (simulated ones do not).
     pub estimator: Option<EstimatorRecord>,
-    /// Frames per network run of a stateless learned estimator ([`REPLAY_BATCH`] by
-    /// default; 1 answers each frame as it comes, as the live run did). Any value gives the
-    /// same replay, byte for byte.
+    /// Frames a stateless learned estimator holds and answers together ([`replay_batch`]
+    /// of [`ReplayInput::lanes`] by default; 1 answers each frame as it comes, as the live
+    /// run did). Any value gives the same replay, byte for byte.
     pub batch: usize,
-    /// Threads a batch's network run is split over ([`replay_lanes`] by default: one per
-    /// core, at most [`mocap_pipeline::MAX_REPLAY_LANES`]). Any value gives the same replay, byte for byte.
+    /// Threads its network runs on ([`replay_lanes`] by default: one per core, at most
+    /// [`mocap_pipeline::MAX_REPLAY_LANES`]). Any value gives the same replay, byte for
+    /// byte.
     pub lanes: usize,
 }
 
@@ -137,7 +138,7 @@ impl ReplayInput {
             skeleton,
             settings,
             estimator,
-            batch: REPLAY_BATCH,
+            batch: replay_batch(replay_lanes()),
             lanes: replay_lanes(),
         })
     }

@@ -1,5 +1,5 @@
 //! A live run with a learned estimator replays byte for byte although replay batches the
-//! network (frames answered 32 at a time, `mocap_pipeline::REPLAY_BATCH`) and the live
+//! network (256 frames held, answered in chunks on two threads, `mocap_pipeline::replay_batch`) and the live
 //! run answered each frame as it came: `mocapd demo` records over real UDP, `mocapd replay
 //! --out` writes the replay, and every `/pose/joints` and `/tf` payload is the live one.
 
@@ -77,5 +77,17 @@ fn a_live_learned_run_replays_byte_for_byte_with_batched_networks() {
             "{estimator} estimated /tf"
         );
         assert!(live_truth == replay_truth, "{estimator} truth /tf");
+        // One thread and three replay the same file as one per core.
+        for jobs in ["1", "3"] {
+            let again = dir.join(format!("{estimator}_replay_{jobs}.mcap"));
+            let again_arg = again.to_str().unwrap();
+            mocapd_ok(&[
+                "replay", live_arg, "--models", models, "--out", again_arg, "--jobs", jobs,
+            ]);
+            assert!(
+                std::fs::read(&again).unwrap() == std::fs::read(&replayed).unwrap(),
+                "{estimator}: --jobs {jobs} wrote another file"
+            );
+        }
     }
 }

@@ -59,6 +59,7 @@ use mocap_infer::{ContextWindow, FeatureSpec, ModelError, OnnxModel, OutputKind,
 use mocap_kinematics::{Calibration, Skeleton};
 use serde::{Deserialize, Serialize};
 
+use super::chunks::{CHUNK_ROWS, Chunk, ChunkRunner};
 use super::{Baseline, BatchedEstimator, Estimator};
 use crate::frame::{EstimatorInput, JointEstimate, SensorSnapshot};
 
@@ -214,42 +215,36 @@ struct LearnedCore {
     batch: Option<FrameBatch>,
 }
 
-/// Frames held for one run of the batched plan (replay and evaluation of a stateless model).
+/// Frames held for one batched release (replay and evaluation of a stateless model): their
+/// rows go to the network a chunk at a time ([`ChunkRunner`]).
 struct FrameBatch {
-    /// The batched plans, each answering `rows_per_lane` consecutive rows; more than one
-    /// run side by side on their own threads.
-    lanes: Vec<Lane>,
-    rows_per_lane: usize,
-    /// One window per row, rows in the order held.
-    features: Vec<f32>,
-    /// One baseline per row (empty when the model reads none).
-    baseline: Vec<f32>,
+    runner: ChunkRunner,
+    chunk_rows: usize,
+    /// The chunk being filled: one window per row, rows in the order held, and one
+    /// baseline per row (empty when the model reads none).
+    chunk: Chunk,
+    /// Rows in the chunk being filled; chunks handed to the runner this batch.
+    filled: usize,
+    chunks: usize,
     held: Vec<HeldFrame>,
-    rows: usize,
 }
 
-/// One batched plan of a [`FrameBatch`] and what its last run answered.
-struct Lane {
-    model: OnnxModel,
-    values: Vec<f32>,
-    gate: Vec<f32>,
-    ran: bool,
-}
+impl FrameBatch {
+    /// A chunk of zeros (rows a run fills, or runs but never reads).
+    fn empty_chunk(&self) -> Chunk {
+        Chunk {
+            features: vec![0.0; self.chunk.features.len()],
+            baseline: vec![0.0; self.chunk.baseline.len()],
+        }
+    }
 
-impl Lane {
-    /// Runs the plan on its rows and keeps the answers.
-    fn run(&mut self, features: &[f32], baseline: Option<&[f32]>) {
-        self.ran = match self.model.run_with(features, baseline) {
-            Ok(outputs) => {
-                self.values.clear();
-                self.values.extend_from_slice(outputs.values);
-                self.gate.clear();
-                self.gate
-                    .extend_from_slice(outputs.gate.unwrap_or_default());
-                true
-            }
-            Err(_) => false,
-        };
+    /// Hands the chunk being filled to the runner.
+    fn submit(&mut self) {
+        let empty = self.empty_chunk();
+        let full = std::mem::replace(&mut self.chunk, empty);
+        self.runner.submit(self.chunks, full);
+        self.chunks += 1;
+        self.filled = 0;
     }
 }
 
@@ -429,77 +424,76 @@ impl LearnedCore {
         }
     }
 
-    /// Replay: plan copies of the model for `frames` frames per run, split over up to
-    /// `lanes` threads, if it is stateless, and hold frames from now on. Returns the frames
-    /// held per run (1: no batching).
+    /// Replay: plan copies of the model to answer `frames` held frames per release, on
+    /// this thread and `lanes - 1` helpers, if it is stateless, and hold frames from now on.
+    /// Returns the frames held per release (1: no batching).
     fn batch_frames(&mut self, frames: usize, lanes: usize) -> usize {
         let io = self.model.io();
         if frames <= 1 || io.state_len > 0 {
             self.batch = None;
             return 1;
         }
-        let rows_per_lane = frames.div_ceil(lanes.clamp(1, frames));
-        let lanes = frames.div_ceil(rows_per_lane);
+        // Alone, one run per release; with helpers, chunks they take as they fill.
+        let chunk_rows = if lanes > 1 {
+            frames.min(CHUNK_ROWS)
+        } else {
+            frames
+        };
         let kind = self.model.metadata().output_kind;
         let input_len = self.features.spec().input_len();
         let baseline_len = self.baseline_input.len();
-        let mut planned = Vec::with_capacity(lanes);
-        for _ in 0..lanes {
-            let Ok(mut model) = OnnxModel::from_bytes_batched(
-                &self.model_bytes,
-                self.features.spec(),
-                kind,
-                rows_per_lane,
-            ) else {
-                // The batch-1 plan loaded; a batched plan that does not is served one frame
-                // at a time, with the same answers.
-                return 1;
-            };
-            if planned.is_empty()
-                && !same_answers(
-                    &mut self.model,
-                    &mut model,
-                    rows_per_lane,
-                    input_len,
-                    baseline_len,
-                )
-            {
-                // tract picked kernels for the batched shapes that round differently on
-                // this CPU: one frame at a time keeps replay equal to the live run. (The
-                // other lanes are the same plan on the same CPU.)
-                return 1;
-            }
-            planned.push(Lane {
-                model,
-                values: Vec::new(),
-                gate: Vec::new(),
-                ran: false,
-            });
+        let plan = || {
+            OnnxModel::from_bytes_batched(&self.model_bytes, self.features.spec(), kind, chunk_rows)
+        };
+        // The batch-1 plan loaded; a batched plan that does not is served one frame at a
+        // time, with the same answers.
+        let Ok(mut model) = plan() else { return 1 };
+        if !same_answers(
+            &mut self.model,
+            &mut model,
+            chunk_rows,
+            input_len,
+            baseline_len,
+        ) {
+            // tract picked kernels for the batched shapes that round differently on this
+            // CPU: one frame at a time keeps replay equal to the live run. (The helpers run
+            // the same plan on the same CPU.)
+            return 1;
         }
-        let frames = lanes * rows_per_lane;
+        let Ok(helpers) = (1..lanes).map(|_| plan()).collect::<Result<Vec<_>, _>>() else {
+            return 1;
+        };
         self.batch = Some(FrameBatch {
-            lanes: planned,
-            rows_per_lane,
-            features: vec![0.0; frames * input_len],
-            baseline: vec![0.0; frames * baseline_len],
+            runner: ChunkRunner::new(model, helpers),
+            chunk_rows,
+            chunk: Chunk {
+                features: vec![0.0; chunk_rows * input_len],
+                baseline: vec![0.0; chunk_rows * baseline_len],
+            },
+            filled: 0,
+            chunks: 0,
             held: Vec::with_capacity(frames),
-            rows: 0,
         });
-        frames
+        frames.div_ceil(chunk_rows) * chunk_rows
     }
 
-    /// Prepares `input`'s frame and holds it for the next [`LearnedCore::run_held`].
+    /// Prepares `input`'s frame and holds it for the next [`LearnedCore::run_held`]; a
+    /// full chunk of rows goes to the network now.
     fn hold(&mut self, input: &EstimatorInput<'_>) {
         let ready = self.prepare(input);
         let Some(batch) = &mut self.batch else { return };
         let row = match self.window.input() {
             Some(window) if ready => {
-                let row = batch.rows;
-                batch.features[row * window.len()..(row + 1) * window.len()]
+                let at = batch.filled;
+                batch.chunk.features[at * window.len()..(at + 1) * window.len()]
                     .copy_from_slice(window);
                 let n = self.baseline_input.len();
-                batch.baseline[row * n..(row + 1) * n].copy_from_slice(&self.baseline_input);
-                batch.rows += 1;
+                batch.chunk.baseline[at * n..(at + 1) * n].copy_from_slice(&self.baseline_input);
+                batch.filled += 1;
+                let row = batch.chunks * batch.chunk_rows + at;
+                if batch.filled == batch.chunk_rows {
+                    batch.submit();
+                }
                 Some(row)
             }
             _ => None,
@@ -522,52 +516,36 @@ impl LearnedCore {
         self.batch.as_ref().map_or(0, |b| b.held.len())
     }
 
-    /// Runs the batched plan once over every held frame and hands them back in order, each
-    /// with its outputs; [`LearnedCore::restore`] then makes one the current frame.
+    /// Runs the network over every held frame's row (the chunks not yet taken, and the
+    /// last, part-filled one) and hands the frames back in order, each with its outputs;
+    /// [`LearnedCore::restore`] then makes one the current frame.
     fn run_held(&mut self) -> Vec<HeldFrame> {
         let Some(batch) = &mut self.batch else {
             return Vec::new();
         };
         let mut held = std::mem::take(&mut batch.held);
-        // Lanes past the held rows sit out; rows past `rows` in the last lane that runs
-        // hold earlier frames' values: run, never read.
-        let per_lane = batch.rows_per_lane;
-        let used = batch.rows.div_ceil(per_lane);
-        let features = batch
-            .features
-            .chunks(per_lane * self.features.spec().input_len());
-        let baseline_len = self.baseline_input.len();
-        let baselines = (0..used).map(|lane| {
-            (baseline_len > 0).then(|| {
-                &batch.baseline[lane * per_lane * baseline_len..][..per_lane * baseline_len]
-            })
-        });
-        let mut work = batch.lanes[..used].iter_mut().zip(features).zip(baselines);
-        if let Some(((first, features), baseline)) = work.next() {
-            std::thread::scope(|scope| {
-                for ((lane, features), baseline) in work {
-                    scope.spawn(move || lane.run(features, baseline));
-                }
-                first.run(features, baseline);
-            });
+        if batch.filled > 0 {
+            // Rows past `filled` hold zeros: run, never read.
+            batch.submit();
         }
+        batch.chunks = 0;
+        let (rows, answers) = (batch.chunk_rows, batch.runner.finish());
         let (n, g) = (self.outputs.len(), self.gate.len());
         for frame in &mut held {
             let Some(row) = frame.row else { continue };
-            let (lane, row) = (&batch.lanes[row / per_lane], row % per_lane);
-            if lane.ran {
-                frame.outputs = lane.values[row * n..(row + 1) * n].to_vec();
-                frame.gate = if g > 0 {
-                    lane.gate[row * g..(row + 1) * g].to_vec()
-                } else {
-                    Vec::new()
-                };
-                frame.ran = true;
-            } else {
+            let Some((values, gate)) = &answers[row / rows] else {
                 self.inference_failures += 1;
-            }
+                continue;
+            };
+            let row = row % rows;
+            frame.outputs = values[row * n..(row + 1) * n].to_vec();
+            frame.gate = if g > 0 {
+                gate[row * g..(row + 1) * g].to_vec()
+            } else {
+                Vec::new()
+            };
+            frame.ran = true;
         }
-        batch.rows = 0;
         held
     }
 

@@ -3,6 +3,7 @@
 //! measured at calibration; the learned estimators (hybrid, end-to-end) plug in behind the
 //! same trait.
 
+mod chunks;
 pub mod learned;
 
 pub use learned::{EndToEnd, EstimatorKind, Hybrid, LearnedError, ModelBytes};

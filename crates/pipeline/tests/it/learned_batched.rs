@@ -83,10 +83,17 @@ fn batched_frames_are_the_frames_one_at_a_time_bit_for_bit() {
         );
         let fallbacks = joints(|j| j.fallback);
         assert!(fallbacks > 0, "{}: nothing fell back", path.display());
-        // (frames, lanes) asked → frames granted: each lane runs ⌈frames / lanes⌉ rows.
-        for (batch, lanes, granted_as) in
-            [(7, 1, 7), (32, 1, 32), (32, 2, 32), (7, 2, 8), (9, 3, 9)]
-        {
+        // (frames, lanes) asked → frames granted: alone, one run per release; with helper
+        // threads, whole chunks of 8 rows (fewer when fewer are asked).
+        let batchings = [
+            (7, 1, 7),
+            (32, 1, 32),
+            (32, 2, 32),
+            (7, 2, 7),
+            (20, 3, 24),
+            (mocap_pipeline::SHARED_REPLAY_BATCH, 2, 256),
+        ];
+        for (batch, lanes, granted_as) in batchings {
             let (batched, granted) = frames(&events, build(), &skeleton, batch, lanes);
             assert_eq!(granted, granted_as, "{}", path.display());
             assert_eq!(batched.len(), single.len());

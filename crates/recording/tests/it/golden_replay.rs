@@ -192,6 +192,7 @@ fn a_batched_learned_replay_writes_the_same_file_as_one_frame_at_a_time() {
             (5, 1),
             (mocap_pipeline::REPLAY_BATCH, 1),
             (mocap_pipeline::REPLAY_BATCH, 3),
+            (mocap_pipeline::SHARED_REPLAY_BATCH, 2),
         ];
         for (batch, lanes) in batchings {
             let mut input = ReplayInput::open(&mocap_testdata::fixture(LIVE_GOLDEN)).unwrap();
