@@ -13,7 +13,9 @@ use mocap_infer::OnnxModel;
 
 /// Rows per chunk when helpers share the runs: small enough that a helper starts soon
 /// after a batch begins, large enough that a run is near the per-frame cost of a large
-/// batch (`cargo bench -p mocap-infer --bench infer -- batched`).
+/// batch (`cargo bench -p mocap-infer --bench infer -- batched`). On 2 cores, e2e / hybrid
+/// replay: 953× / 926× real time at 4 rows, 1009–1040× / 931–965× at 8, 893× / 889× at 16
+/// (`cargo bench -p mocap-pipeline --bench pipeline -- replay/default_13/.*lanes`).
 pub(super) const CHUNK_ROWS: usize = 8;
 
 /// One chunk's rows: the windows one after the other, and their baselines (empty when the
