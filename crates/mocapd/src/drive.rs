@@ -45,8 +45,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 pub fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     let mut input = ReplayInput::open(&args.input)?;
     if let Some(jobs) = args.jobs {
-        input.lanes = usize::from(jobs);
-        input.batch = mocap_pipeline::replay_batch(input.lanes);
+        input.set_lanes(usize::from(jobs));
     }
     if args.realtime {
         // Paced like the live run, frames leave as they did live, not in batches.

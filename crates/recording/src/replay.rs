@@ -105,6 +105,13 @@ pub struct ReplayInput {
 }
 
 impl ReplayInput {
+    /// Run the network on `lanes` threads, holding as many frames per release as suits them
+    /// ([`replay_batch`]).
+    pub fn set_lanes(&mut self, lanes: usize) {
+        self.lanes = lanes;
+        self.batch = replay_batch(lanes);
+    }
+
     /// Open a recording.
     pub fn open(path: &Path) -> Result<Self, ReplayError> {
         let reader = RecordingReader::open(path)?;

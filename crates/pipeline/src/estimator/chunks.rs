@@ -34,6 +34,13 @@ struct Job {
     chunk: Chunk,
 }
 
+/// A helper's answer to chunk `index`, and the chunk back for reuse.
+struct Done {
+    index: usize,
+    answer: Answer,
+    chunk: Chunk,
+}
+
 #[derive(Default)]
 struct Queue {
     jobs: VecDeque<Job>,
@@ -58,12 +65,14 @@ impl Shared {
 pub(super) struct ChunkRunner {
     model: OnnxModel,
     shared: Arc<Shared>,
-    answers: Receiver<(usize, Answer)>,
+    answers: Receiver<Done>,
     helpers: Vec<JoinHandle<()>>,
     /// Chunks handed to helpers this batch (taken or still queued).
     submitted: usize,
     /// Per chunk of this batch, its answer once known.
     results: Vec<Answer>,
+    /// Chunks run and handed back, to be filled again ([`ChunkRunner::spare`]).
+    spare: Vec<Chunk>,
 }
 
 impl ChunkRunner {
@@ -89,7 +98,13 @@ impl ChunkRunner {
             helpers,
             submitted: 0,
             results: Vec::new(),
+            spare: Vec::new(),
         }
+    }
+
+    /// A chunk already run, to fill again (its rows hold earlier values), if there is one.
+    pub fn spare(&mut self) -> Option<Chunk> {
+        self.spare.pop()
     }
 
     /// Hands chunk `index` of this batch to the first free helper (or, without helpers, to
@@ -112,14 +127,21 @@ impl ChunkRunner {
                 break;
             };
             self.results[index] = run(&mut self.model, &chunk);
+            self.spare.push(chunk);
             awaited -= 1;
         }
         for _ in 0..awaited {
             // Helpers hold the senders; a helper that died leaves its chunks unanswered.
-            let Ok((index, answer)) = self.answers.recv() else {
+            let Ok(Done {
+                index,
+                answer,
+                chunk,
+            }) = self.answers.recv()
+            else {
                 break;
             };
             self.results[index] = answer;
+            self.spare.push(chunk);
         }
         self.submitted = 0;
         &self.results
@@ -137,7 +159,7 @@ impl Drop for ChunkRunner {
 }
 
 /// A helper: runs queued chunks until the runner is dropped.
-fn help(mut model: OnnxModel, shared: &Shared, answers: &Sender<(usize, Answer)>) {
+fn help(mut model: OnnxModel, shared: &Shared, answers: &Sender<Done>) {
     loop {
         let job = {
             let mut queue = shared.lock();
@@ -154,10 +176,13 @@ fn help(mut model: OnnxModel, shared: &Shared, answers: &Sender<(usize, Answer)>
                     .unwrap_or_else(PoisonError::into_inner);
             }
         };
-        if answers
-            .send((job.index, run(&mut model, &job.chunk)))
-            .is_err()
-        {
+        let answer = run(&mut model, &job.chunk);
+        let done = Done {
+            index: job.index,
+            answer,
+            chunk: job.chunk,
+        };
+        if answers.send(done).is_err() {
             return;
         }
     }

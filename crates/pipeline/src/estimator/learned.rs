@@ -230,18 +230,14 @@ struct FrameBatch {
 }
 
 impl FrameBatch {
-    /// A chunk of zeros (rows a run fills, or runs but never reads).
-    fn empty_chunk(&self) -> Chunk {
-        Chunk {
+    /// Hands the chunk being filled to the runner; the next fills a chunk already run, or a
+    /// new one (rows a run fills, or runs but never reads).
+    fn submit(&mut self) {
+        let next = self.runner.spare().unwrap_or_else(|| Chunk {
             features: vec![0.0; self.chunk.features.len()],
             baseline: vec![0.0; self.chunk.baseline.len()],
-        }
-    }
-
-    /// Hands the chunk being filled to the runner.
-    fn submit(&mut self) {
-        let empty = self.empty_chunk();
-        let full = std::mem::replace(&mut self.chunk, empty);
+        });
+        let full = std::mem::replace(&mut self.chunk, next);
         self.runner.submit(self.chunks, full);
         self.chunks += 1;
         self.filled = 0;
@@ -525,7 +521,7 @@ impl LearnedCore {
         };
         let mut held = std::mem::take(&mut batch.held);
         if batch.filled > 0 {
-            // Rows past `filled` hold zeros: run, never read.
+            // Rows past `filled` hold earlier frames' values or zeros: run, never read.
             batch.submit();
         }
         batch.chunks = 0;

@@ -21,9 +21,9 @@ pub trait Estimator: Send {
     fn estimate(&mut self, input: &EstimatorInput<'_>, out: &mut [JointEstimate]);
     /// Forget temporal state (a new calibration or a gap in the data).
     fn reset(&mut self) {}
-    /// Replay and evaluation: answer up to `frames` frames per network run, split over up
-    /// to `lanes` threads running side by side, the same answers bit for bit. Returns the
-    /// frames held per run: 1 (the default, and any estimator whose network carries state
+    /// Replay and evaluation: hold `frames` frames and answer them together, the network
+    /// running on this thread and `lanes - 1` helper threads, the same answers bit for bit.
+    /// Returns the frames held per release: 1 (the default, and any estimator whose network carries state
     /// from frame to frame) keeps [`Estimator::estimate`]; more makes the estimator a
     /// [`BatchedEstimator`] from now on ([`Estimator::as_batched`]). The live service never
     /// asks: a held frame waits.
