@@ -290,8 +290,17 @@ fn a_subscriber_gets_every_frame_in_order_and_the_hub_status() {
 
     // Wait for the last frames and the offline status to arrive.
     let topic = format!("mocapd/{hub}/1/joints");
+    let status_topic = format!("mocapd/{hub}/status");
+    let offline_seen = || {
+        subscriber
+            .messages()
+            .iter()
+            .any(|m| m.topic == status_topic && m.payload.contains("\"offline\""))
+    };
     let deadline = Instant::now() + Duration::from_secs(5);
-    while (subscriber.frames(&topic).len() as u64) < emitted && Instant::now() < deadline {
+    while ((subscriber.frames(&topic).len() as u64) < emitted || !offline_seen())
+        && Instant::now() < deadline
+    {
         std::thread::sleep(Duration::from_millis(50));
     }
     let frames = subscriber.frames(&topic);
@@ -313,7 +322,7 @@ fn a_subscriber_gets_every_frame_in_order_and_the_hub_status() {
     let statuses: Vec<serde_json::Value> = subscriber
         .messages()
         .iter()
-        .filter(|m| m.topic == format!("mocapd/{hub}/status"))
+        .filter(|m| m.topic == status_topic)
         .map(|m| serde_json::from_str(&m.payload).unwrap())
         .collect();
     assert_eq!(statuses.first().unwrap()["state"], "online", "{statuses:?}");
