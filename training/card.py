@@ -77,6 +77,20 @@ def _loss(config: dict) -> str:
     return text
 
 
+def _pool_rows(pool: dict[str, list[dict]]) -> list[str]:
+    rows = [
+        "| split | garment | motion source | trials | frames | mirrored | time-warped |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for split, entries in pool.items():
+        for e in entries:
+            rows.append(
+                f"| {split} | {e['preset']} | {e['source']} | {e['trials']} | {e['frames']} "
+                f"| {e['mirrored']} | {e['warped']} |"
+            )
+    return rows
+
+
 def write_model_card(path: str | Path, *, name: str, summary: dict) -> Path:
     """Writes the card from a training summary (what :mod:`training.train` collects)."""
     path = Path(path)
@@ -116,6 +130,10 @@ def write_model_card(path: str | Path, *, name: str, summary: dict) -> Path:
         + ", ".join(f"{split} {count} trials" for split, count in trials.items()),
         "- no test trial was opened: the test categories are scored by `mocapd report`",
         "",
+        *(
+            ["### Motion pool", "", *_pool_rows(summary["pool"]), ""]
+            if summary.get("pool") else []
+        ),
         "## Network and training",
         "",
         _network(config),

@@ -147,6 +147,23 @@ class Dataset:
             if t["split"] == split and (category is None or t["category"] == category)
         ]
 
+    def pool(self, split: str) -> list[dict]:
+        """What motion ``split`` holds: per garment preset and motion source (the trial's
+        recorded ``source``, else its motion), the trials, frames, and how many trials are
+        mirrored and time-warped (a warp other than 1); sorted by preset and source."""
+        rows: dict[tuple[str, str], dict] = {}
+        for trial in self.trials(split):
+            metadata = trial.get("metadata") or {}
+            key = (str(trial.get("preset", "?")), str(metadata.get("source") or trial.get("motion", "?")))
+            row = rows.setdefault(
+                key, {"preset": key[0], "source": key[1], "trials": 0, "frames": 0, "mirrored": 0, "warped": 0}
+            )
+            row["trials"] += 1
+            row["frames"] += int(trial.get("frames", 0))
+            row["mirrored"] += str(trial.get("mirrored", "false")).lower() == "true"
+            row["warped"] += _warp(trial.get("time_warp")) != 1.0
+        return [rows[key] for key in sorted(rows)]
+
     def categories(self, split: str) -> list[str]:
         """The categories of ``split``'s trials, in order of first appearance."""
         return list(dict.fromkeys(t["category"] for t in self.trials(split)))
@@ -184,6 +201,14 @@ class Dataset:
         if not self.has_baseline:
             tensors["present"] = tensors["valid"].copy()
         return tensors
+
+
+def _warp(value) -> float:
+    """A trial's recorded time warp (a string in the manifest; absent or empty: none)."""
+    try:
+        return float(value) if value not in (None, "") else 1.0
+    except (TypeError, ValueError):
+        return 1.0
 
 
 def window_indices(frames: int, window: int) -> np.ndarray:

@@ -69,6 +69,7 @@ def train_network(
         "channels_per_frame": len(spec.channels),
         "input_len": spec.input_len,
         "trials": {name: len(split.trial_ids) for name, split in splits.items()},
+        "pool": {name: dataset.pool(name) for name in ("train", "validation")},
         "config": asdict(config),
         "best_epoch": result.best_epoch,
         "epochs_run": result.epochs_run,

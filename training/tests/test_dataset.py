@@ -225,3 +225,38 @@ def test_present_decides_usable_windows_and_runs_valid_decides_samples(tmp_path,
     # first frame is usable.
     assert split.runs() == [(0, 4), (7, 10), (10, 13)]
     np.testing.assert_array_equal(split.frame_inputs(np.array([10]))[0], split.frames[[10, 10, 10]].ravel())
+
+
+def test_the_pool_counts_trials_frames_and_augmentation_by_garment_and_source(tmp_path, full_spec):
+    spec = select(full_spec, imus_per_segment=1, ir=False, orientation="none", window=3)
+    joints = len(spec.document["joints"])
+
+    def trial(trial_id, split, preset, frames, metadata):
+        return {
+            "trial_id": trial_id, "subject": "s01", "motion": "walking", "preset": preset, "seed": 1,
+            "split": split, "metadata": metadata,
+            "features": np.zeros((frames, len(spec.channels))),
+            "displacement": np.zeros((frames, len(spec.outputs("displacement")))),
+            "joints": np.zeros((frames, 3 * joints)),
+            "baseline": np.tile([1.0, 0, 0, 0], (frames, joints)),
+            "present": np.ones(frames), "valid": np.ones(frames),
+        }
+
+    write_dataset(tmp_path, spec, [
+        trial("a", "train", "tight", 5, {"source": "bvh", "mirrored": "true", "time_warp": "0.9"}),
+        trial("b", "train", "tight", 7, {"source": "bvh", "mirrored": "false", "time_warp": "1.1"}),
+        trial("c", "train", "loose", 3, {"source": "pattern", "mirrored": "true", "time_warp": "1.2"}),
+        # No recorded source (a dataset of an older exporter): its motion names it.
+        trial("d", "validation", "loose", 4, {}),
+        # Not augmented: the exporter records mirrored false and a warp of 1.
+        trial("e", "validation", "loose", 2, {"source": "cmu", "mirrored": "false", "time_warp": "1"}),
+    ])
+    dataset = Dataset.open(tmp_path)
+    assert dataset.pool("train") == [
+        {"preset": "loose", "source": "pattern", "trials": 1, "frames": 3, "mirrored": 1, "warped": 1},
+        {"preset": "tight", "source": "bvh", "trials": 2, "frames": 12, "mirrored": 1, "warped": 2},
+    ]
+    assert dataset.pool("validation") == [
+        {"preset": "loose", "source": "cmu", "trials": 1, "frames": 2, "mirrored": 0, "warped": 0},
+        {"preset": "loose", "source": "walking", "trials": 1, "frames": 4, "mirrored": 0, "warped": 0},
+    ]

@@ -86,6 +86,12 @@ def test_the_cli_trains_exports_and_writes_a_model_card(small, tmp_path, capsys)
     assert "| validation | 60 |" in card and "| validation (baseline) | 60 |" in card
     assert "| train |" in card and "| test" not in card
     assert "form `absolute`" in card and "An MLP" in card
+    # The motion pool: the small set's trials are all loose synthetic motion, unaugmented.
+    dataset = Dataset.open(small)
+    for split in ("train", "validation"):
+        trials = dataset.trials(split)
+        frames = sum(t["frames"] for t in trials)
+        assert f"| {split} | loose | synthetic | {len(trials)} | {frames} | 0 | 0 |" in card
 
 
 def test_bad_arguments_are_one_line_errors(small, tmp_path, capsys):

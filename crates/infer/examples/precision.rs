@@ -2,6 +2,10 @@
 //! first output against the `f32` plan of the same inputs, for
 //! - the model file as it is (`f32`),
 //! - tract's own `f32_to_f16` transform of it (weights and activations in f16),
+//! - its weights stored in f16 and the activations kept in f32 (each matrix product's
+//!   constant operand swapped for its f16 copy before optimisation, so tract picks its
+//!   f16-weights, f32-activations kernels, which widen each panel as they load it): half
+//!   the bytes read per call, f32 arithmetic,
 //! - any further files given, fed the same inputs; for example an int8 file made with
 //!   onnxruntime's dynamic quantisation (`.venv/bin/python -c "from onnxruntime.quantization
 //!   import quantize_dynamic as q, QuantType as t; q('models/e2e_default_13.onnx',
@@ -11,6 +15,9 @@
 //! about 2.2 × slower than f32 (x86-64 without AVX-512 FP16 has no f16 arithmetic, so
 //! every element-wise step converts), the int8 file about 40 × slower in tract (its batched
 //! `MatMulInteger` takes no optimised kernel) and its outputs are off by up to a radian.
+//! f16 weights pay only where a call is bound by reading its weights: 11 % faster on the
+//! paper-sized MLP (one frame, 730 KB of f32 weights), 5–8 % slower on the shipped local
+//! networks (12–13 rows per frame through 310 KB: bound by arithmetic, not bytes).
 //!
 //! ```text
 //! cargo run --release -p mocap-infer --example precision -- MODEL.onnx [OTHER.onnx ...]
@@ -27,6 +34,8 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use tract_onnx::prelude::*;
+use tract_onnx::tract_core::ops::einsum::EinSum;
+use tract_onnx::tract_core::ops::konst::Const;
 use tract_onnx::tract_hir::infer::GenericFactoid;
 
 const CALLS: usize = 5000;
@@ -48,11 +57,21 @@ fn main() -> ExitCode {
 
 fn run(files: &[String]) -> TractResult<()> {
     let mut variants = vec![
-        (format!("{} f32", files[0]), plan(&files[0], false)?),
-        (format!("{} f32_to_f16", files[0]), plan(&files[0], true)?),
+        (
+            format!("{} f32", files[0]),
+            plan(&files[0], Precision::Single)?,
+        ),
+        (
+            format!("{} f32_to_f16", files[0]),
+            plan(&files[0], Precision::Half)?,
+        ),
+        (
+            format!("{} f16 weights", files[0]),
+            plan(&files[0], Precision::HalfWeights)?,
+        ),
     ];
     for other in &files[1..] {
-        variants.push((other.clone(), plan(other, false)?));
+        variants.push((other.clone(), plan(other, Precision::Single)?));
     }
     let mut reference: Option<Vec<f32>> = None;
     for (name, state) in &mut variants {
@@ -91,7 +110,18 @@ fn run(files: &[String]) -> TractResult<()> {
     Ok(())
 }
 
-fn plan(path: &str, half: bool) -> TractResult<TypedSimpleState> {
+/// How a plan stores its numbers.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Precision {
+    /// As the file is.
+    Single,
+    /// tract's `f32_to_f16`: weights and activations in f16.
+    Half,
+    /// f16 weights, f32 activations and arithmetic.
+    HalfWeights,
+}
+
+fn plan(path: &str, precision: Precision) -> TractResult<TypedSimpleState> {
     let mut model = tract_onnx::onnx()
         .with_ignore_value_info(true)
         .model_for_path(path)?;
@@ -107,12 +137,57 @@ fn plan(path: &str, half: bool) -> TractResult<TypedSimpleState> {
         model = model.with_input_fact(index, f32::fact([1, len]).into())?;
     }
     let mut typed = model.into_typed()?.into_decluttered()?;
-    if half {
-        tract_onnx::tract_core::transform::get_transform("f32_to_f16")?
-            .ok_or_else(|| TractError::msg("tract has no f32_to_f16 transform"))?
-            .transform(&mut typed)?;
+    match precision {
+        Precision::Single => {}
+        Precision::Half => {
+            tract_onnx::tract_core::transform::get_transform("f32_to_f16")?
+                .ok_or_else(|| TractError::msg("tract has no f32_to_f16 transform"))?
+                .transform(&mut typed)?;
+        }
+        Precision::HalfWeights => half_weights(&mut typed)?,
     }
     typed.into_optimized()?.into_runnable()?.spawn()
+}
+
+/// Swaps every matrix product's constant `f32` matrix for its f16 copy; the product keeps
+/// computing in f32 (its `operating_dt`), so tract packs the weights as f16 panels.
+fn half_weights(model: &mut TypedModel) -> TractResult<()> {
+    let products: Vec<usize> = model
+        .nodes()
+        .iter()
+        .filter(|node| node.op_is::<EinSum>())
+        .map(|node| node.id)
+        .collect();
+    let mut swapped = 0;
+    for id in products {
+        let node = model.node(id);
+        let weights = node.inputs.iter().enumerate().find_map(|(slot, outlet)| {
+            let konst = model.node(outlet.node).op_as::<Const>()?;
+            let value = konst.val();
+            (value.datum_type() == f32::datum_type() && value.rank() == 2)
+                .then(|| (slot, value.clone()))
+        });
+        let Some((slot, value)) = weights else {
+            continue;
+        };
+        let mut patch = TypedModelPatch::default();
+        let half = patch.add_const(
+            format!("{}.f16_weights", node.name),
+            value.cast_to::<f16>()?.into_owned(),
+        )?;
+        let mut taps = patch.taps(model, &node.inputs)?;
+        taps[slot] = half;
+        let product = patch.wire_node(&node.name, node.op.clone(), &taps)?[0];
+        patch.shunt_outside(model, id.into(), product)?;
+        patch.apply(model)?;
+        swapped += 1;
+    }
+    if swapped == 0 {
+        return Err(TractError::msg(
+            "no matrix product with constant f32 weights",
+        ));
+    }
+    Ok(())
 }
 
 /// The first input (the window) a sine pattern, the others 0.5, in each input's type.

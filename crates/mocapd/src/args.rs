@@ -403,6 +403,10 @@ pub struct SimulateArgs {
     /// exactly the full benchmark's trial [default: all].
     #[arg(long, value_name = "LIST", value_delimiter = ',', requires = "benchmark", conflicts_with_all = ["out", "udp"], value_parser = parse_category)]
     pub categories: Option<Vec<mocap_lab::splits::Category>>,
+    /// With --benchmark: subjects that play each training performer's BVH clip, each in
+    /// its own augmented trial (validation and test clips: always 2).
+    #[arg(long, value_name = "N", default_value_t = mocap_lab::simulate::plan::SUBJECTS_PER_CLIP, requires = "benchmark", conflicts_with_all = ["out", "udp"], value_parser = clap::value_parser!(u32).range(1..=96))]
+    pub train_clip_subjects: u32,
     /// Garment family: regular, fitted-knit, shell, fleece or workwear (held out of
     /// training) [default: drawn from the training families by the seed].
     #[arg(long, value_name = "NAME", value_parser = parse_family, conflicts_with = "benchmark")]
@@ -568,6 +572,7 @@ impl From<&SimulateArgs> for mocap_lab::simulate::SimulateOptions {
             no_bvh: args.no_bvh,
             jobs: args.jobs,
             categories: args.categories.clone(),
+            train_clip_subjects: args.train_clip_subjects,
             garment_family: args.garment_family,
             mirror: args.mirror,
             time_warp: args.time_warp,

@@ -16,8 +16,13 @@ pub fn simulate_command(bench: &Benchmark) -> Option<String> {
         Some(dir) => format!("--bvh-dir {}", dir.display()),
         None => "--no-bvh".into(),
     };
+    let players = if m.train_clip_subjects == crate::simulate::plan::SUBJECTS_PER_CLIP {
+        String::new()
+    } else {
+        format!(" --train-clip-subjects {}", m.train_clip_subjects)
+    };
     Some(format!(
-        "mocapd simulate --benchmark {} --seed {} --population-seed {} --looseness {} --imus-per-segment {} {clips}",
+        "mocapd simulate --benchmark {} --seed {} --population-seed {} --looseness {} --imus-per-segment {} {clips}{players}",
         bench.dir.display(),
         m.seed,
         m.population_seed,

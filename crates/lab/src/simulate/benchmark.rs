@@ -53,6 +53,10 @@ pub struct BenchmarkSettings {
     /// benchmark's either way, so a trial written here is the full benchmark's trial, byte
     /// for byte: validation and test trials can be made without the training trials.
     pub categories: Option<Vec<Category>>,
+    /// Subjects that play each training performer's clip (each in its own trial, mirrored
+    /// and time-warped apart); validation and test clips are always played by
+    /// [`super::plan::SUBJECTS_PER_CLIP`].
+    pub train_clip_subjects: u32,
 }
 
 /// The seed of trial `trial_id` in a benchmark seeded with `benchmark_seed`.
@@ -176,6 +180,7 @@ pub fn run(
         total_duration_s: 0.0,
         split_rule: SPLIT_RULE.into(),
         holdouts,
+        train_clip_subjects: settings.train_clip_subjects,
         trials: Vec::new(),
         excluded_clips,
     };
@@ -313,6 +318,7 @@ mod tests {
             rig: None,
             jobs: 1,
             categories: None,
+            train_clip_subjects: super::super::plan::SUBJECTS_PER_CLIP,
         }
     }
 
@@ -463,5 +469,61 @@ mod tests {
                 .unwrap();
             assert_eq!(same.plan.seed, trial.plan.seed);
         }
+    }
+
+    #[test]
+    fn more_players_per_training_clip_add_training_trials_and_move_no_other() {
+        let Some(cmu) = mocap_testdata::shared_data("motion/cmu") else {
+            return;
+        };
+        let (clips, _) = load_clips(&cmu, None).unwrap();
+        let holdouts = HoldOuts::default();
+        let default = plan(&settings(1), &holdouts, &clips);
+        let wider = plan(
+            &BenchmarkSettings {
+                train_clip_subjects: 8,
+                ..settings(1)
+            },
+            &holdouts,
+            &clips,
+        );
+        let is_training_clip =
+            |t: &PlannedTrial| t.category == Category::Train && t.plan.trial_id.contains("_bvh_");
+        let training_clips =
+            |trials: &[PlannedTrial]| trials.iter().filter(|t| is_training_clip(t)).count();
+        assert_eq!(training_clips(&wider), 4 * training_clips(&default));
+        // Every other trial is the default plan's, seed, subject and augmentation alike.
+        let others = |trials: &[PlannedTrial]| -> Vec<(String, u64, u32, bool, Option<f64>)> {
+            trials
+                .iter()
+                .filter(|t| !is_training_clip(t))
+                .map(|t| {
+                    let p = &t.plan;
+                    (
+                        p.trial_id.clone(),
+                        p.seed,
+                        p.subject,
+                        p.mirrored,
+                        p.time_warp,
+                    )
+                })
+                .collect()
+        };
+        assert_eq!(others(&wider), others(&default));
+        // A clip's players are distinct subjects of the training range.
+        let mut players: BTreeMap<String, BTreeSet<u32>> = BTreeMap::new();
+        for trial in wider.iter().filter(|t| is_training_clip(t)) {
+            if let MotionChoice::Bvh(clip) = &trial.plan.motion {
+                players
+                    .entry(clip.stem())
+                    .or_default()
+                    .insert(trial.plan.subject);
+            }
+        }
+        assert!(players.values().all(|s| {
+            s.len() == 8
+                && s.iter()
+                    .all(|&x| (holdouts.train_subjects.0..=holdouts.train_subjects.1).contains(&x))
+        }));
     }
 }

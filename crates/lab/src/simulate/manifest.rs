@@ -97,10 +97,26 @@ pub struct Manifest {
     pub split_rule: String,
     /// Who and what plays which role.
     pub holdouts: HoldOuts,
+    /// Subjects that play each training performer's clip (written only when not the
+    /// default [`super::plan::SUBJECTS_PER_CLIP`], so a default benchmark's manifest keeps
+    /// its bytes).
+    #[serde(
+        default = "default_clip_subjects",
+        skip_serializing_if = "is_default_clip_subjects"
+    )]
+    pub train_clip_subjects: u32,
     /// The complete trials, by trial id.
     pub trials: Vec<ManifestEntry>,
     /// Clips of the BVH folder that were left out.
     pub excluded_clips: Vec<ExcludedClip>,
+}
+
+fn default_clip_subjects() -> u32 {
+    super::plan::SUBJECTS_PER_CLIP
+}
+
+fn is_default_clip_subjects(subjects: &u32) -> bool {
+    *subjects == super::plan::SUBJECTS_PER_CLIP
 }
 
 /// The manifest of `entries` (sorted by trial id) on the settings of `base`.
@@ -138,4 +154,46 @@ pub(super) fn read_manifest(path: &Path) -> Option<Manifest> {
     (manifest.format == MANIFEST_FORMAT
         && manifest.generator == format!("mocapd {}", env!("CARGO_PKG_VERSION")))
     .then_some(manifest)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest(train_clip_subjects: u32) -> Manifest {
+        Manifest {
+            format: MANIFEST_FORMAT.into(),
+            generator: "test".into(),
+            seed: 2026,
+            population_seed: 0,
+            looseness: Looseness::Loose,
+            imus_per_segment: 1,
+            planned_trials: 0,
+            categories: None,
+            complete: true,
+            total_duration_s: 0.0,
+            split_rule: "test".into(),
+            holdouts: HoldOuts::default(),
+            train_clip_subjects,
+            trials: Vec::new(),
+            excluded_clips: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_clip_players_are_written_only_when_not_the_default() {
+        let default =
+            serde_json::to_string(&manifest(super::super::plan::SUBJECTS_PER_CLIP)).unwrap();
+        assert!(!default.contains("train_clip_subjects"), "{default}");
+        // A manifest written before the setting existed reads as the default.
+        let read: Manifest = serde_json::from_str(&default).unwrap();
+        assert_eq!(
+            read.train_clip_subjects,
+            super::super::plan::SUBJECTS_PER_CLIP
+        );
+        let wider = serde_json::to_string(&manifest(8)).unwrap();
+        assert!(wider.contains("\"train_clip_subjects\":8"), "{wider}");
+        let read: Manifest = serde_json::from_str(&wider).unwrap();
+        assert_eq!(read, manifest(8));
+    }
 }

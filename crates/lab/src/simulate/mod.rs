@@ -125,6 +125,9 @@ pub struct SimulateOptions {
     pub jobs: Option<u16>,
     /// With `benchmark`: write only the trials of these categories (`None`: all).
     pub categories: Option<Vec<crate::splits::Category>>,
+    /// With `benchmark`: subjects that play each training performer's clip
+    /// ([`plan::SUBJECTS_PER_CLIP`] by default).
+    pub train_clip_subjects: u32,
     /// The garment family (default: drawn from the training families by the seed).
     pub garment_family: Option<mocap_sim::GarmentFamily>,
     /// Mirror the motion left to right.
@@ -308,6 +311,7 @@ fn run_benchmark(
         rig: args.rig.clone(),
         jobs,
         categories: args.categories.clone(),
+        train_clip_subjects: args.train_clip_subjects,
     };
     let bar = progress_bar("frames");
     let report = benchmark::run(&settings, stop, &bar);

@@ -43,7 +43,8 @@ pub const SEEN_TEST_TRIALS: u32 = 24;
 pub const TEST_TRIALS_PER_SUBJECT: u32 = 6;
 /// Trials per held-out subject in the held-out garment family.
 pub const GARMENT_TEST_TRIALS_PER_SUBJECT: u32 = 3;
-/// Subjects that play each clip.
+/// Subjects that play each clip: every validation and test clip, and each training clip
+/// unless [`BenchmarkSettings::train_clip_subjects`] says otherwise.
 pub const SUBJECTS_PER_CLIP: u32 = 2;
 /// Range of the time-warp augmentation.
 pub const TIME_WARP: (f64, f64) = (0.8, 1.25);
@@ -238,20 +239,21 @@ pub fn plan(
             false,
         );
     }
-    // Clip k goes to SUBJECTS_PER_CLIP subjects of its category's range, spread by a
-    // stride coprime with the range so the clips cover the subjects evenly.
+    // Clip k goes to SUBJECTS_PER_CLIP subjects of its category's range (a training clip:
+    // train_clip_subjects), spread by a stride coprime with the range so the clips cover
+    // the subjects evenly.
     for (k, clip) in clips.iter().enumerate() {
         let Some(category) = holdouts.performer_category(&clip.performer()) else {
             continue;
         };
-        let (range, augment) = match category {
-            Category::Train => (holdouts.train_subjects, true),
-            Category::Validation => (holdouts.validation_subjects, false),
-            _ => (holdouts.test_subjects, false),
+        let (range, augment, players) = match category {
+            Category::Train => (holdouts.train_subjects, true, settings.train_clip_subjects),
+            Category::Validation => (holdouts.validation_subjects, false, SUBJECTS_PER_CLIP),
+            _ => (holdouts.test_subjects, false, SUBJECTS_PER_CLIP),
         };
         let span = range.1 - range.0 + 1;
-        for j in 0..SUBJECTS_PER_CLIP {
-            let subject = range.0 + ((k as u32) * 7 + j * span / SUBJECTS_PER_CLIP) % span;
+        for j in 0..players.clamp(1, span) {
+            let subject = range.0 + ((k as u32) * 7 + j * span / players.clamp(1, span)) % span;
             let id = format!("{}_s{subject:03}_bvh_{}", category.name(), clip.stem());
             let motion = MotionChoice::Bvh(Arc::clone(clip));
             planner.push(category, id, subject, motion, None, None, augment);

@@ -135,6 +135,7 @@ fn write_benchmark(dir: &Path, looseness: Looseness, trials: &[(&str, u32, Motio
         total_duration_s: entries.iter().map(|e| e.duration_s).sum(),
         split_rule: "test".into(),
         holdouts: HoldOuts::default(),
+        train_clip_subjects: mocap_lab::simulate::plan::SUBJECTS_PER_CLIP,
         trials: entries,
         excluded_clips: Vec::new(),
     };

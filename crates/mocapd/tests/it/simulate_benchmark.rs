@@ -38,6 +38,7 @@ fn settings_of(dir: &Path) -> BenchmarkSettings {
         rig: None,
         jobs: 2,
         categories: None,
+        train_clip_subjects: mocap_lab::simulate::plan::SUBJECTS_PER_CLIP,
     }
 }
 
