@@ -17,7 +17,7 @@ mkdir -p "$WORK"
 export RUST_LOG=${RUST_LOG:-error}
 
 cargo build --release --locked --bin mocapd
-MOCAPD=target/release/mocapd
+MOCAPD=${CARGO_TARGET_DIR:-target}/release/mocapd
 bash training/setup.sh
 PY=.venv/bin/python
 
@@ -26,10 +26,16 @@ PY=.venv/bin/python
 # folder; the workwear garment family held out), so the rows differ only in the garment.
 # `simulate --benchmark` keeps the trials already complete (a finished benchmark takes a
 # second); exports are redone, so an interrupted one never survives.
+# Each training performer's CMU clip is played by 8 subjects (each trial its own body, garment
+# draw, mirroring and warp; validation and test clips by 2, as before): 8 rather than 2 was
+# chosen on validation (the local hybrid's floored RMSE / baseline, loose 0.870 -> 0.787,
+# its held-out-performer clips 13.16 -> 11.36 degrees); every other trial is unchanged.
+CLIPS=(--train-clip-subjects 8)
 for preset in loose tight extreme; do
-    "$MOCAPD" simulate --benchmark "$WORK/$preset" --seed 2026 --looseness "$preset"
+    "$MOCAPD" simulate --benchmark "$WORK/$preset" --seed 2026 --looseness "$preset" "${CLIPS[@]}"
 done
-"$MOCAPD" simulate --benchmark "$WORK/loose2imu" --seed 2026 --looseness loose --imus-per-segment 2
+"$MOCAPD" simulate --benchmark "$WORK/loose2imu" --seed 2026 --looseness loose --imus-per-segment 2 \
+    "${CLIPS[@]}"
 # One training set over the three garments (trial ids prefixed by preset): the end-to-end
 # model serves every garment, and its gate learns where the rotation chain is already right.
 rm -rf "$WORK/ds_mixed"
@@ -79,6 +85,8 @@ floors() { # MODEL OUT PRESET...: the sweep into $WORK/floors/<OUT's name>.{md,j
 }
 for name in e2e_absolute e2e_residual e2e_gated e2e_gated_gru e2e_local_gated e2e_local_gated_long \
     hybrid_mlp hybrid_local; do
+    # Floors chosen since the model was trained (its card) are kept, as trained models are.
+    if [ "$WORK/floors/$name.json" -nt "$COMPARE/$name.md" ]; then continue; fi
     floors "$COMPARE/$name.onnx" "$COMPARE/$name.onnx" loose tight extreme
 done
 # The shipped form of each estimator: the one whose RMSE, relative to the baseline's, is

@@ -16,7 +16,7 @@
 //! every element-wise step converts), the int8 file about 40 × slower in tract (its batched
 //! `MatMulInteger` takes no optimised kernel) and its outputs are off by up to a radian.
 //! f16 weights pay only where a call is bound by reading its weights: 11 % faster on the
-//! paper-sized MLP (one frame, 730 KB of f32 weights), 5–8 % slower on the shipped local
+//! paper-sized MLP (one frame, 730 KB of f32 weights), 4–8 % slower on the shipped local
 //! networks (12–13 rows per frame through 310 KB: bound by arithmetic, not bytes).
 //!
 //! ```text
