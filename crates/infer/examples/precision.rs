@@ -15,9 +15,10 @@
 //! about 2.2 × slower than f32 (x86-64 without AVX-512 FP16 has no f16 arithmetic, so
 //! every element-wise step converts), the int8 file about 40 × slower in tract (its batched
 //! `MatMulInteger` takes no optimised kernel) and its outputs are off by up to a radian.
-//! f16 weights pay only where a call is bound by reading its weights: 11 % faster on the
-//! paper-sized MLP (one frame, 730 KB of f32 weights), 4–8 % slower on the shipped local
-//! networks (12–13 rows per frame through 310 KB: bound by arithmetic, not bytes).
+//! f16 weights pay at most where a call is bound by reading its weights: even to 11 % faster
+//! on the paper-sized MLP (one frame, 730 KB of f32 weights; two runs), 3–8 % slower on the
+//! shipped local networks (12–13 rows per frame through 310 KB: bound by arithmetic, not
+//! bytes), outputs within 0.05–0.09°.
 //!
 //! ```text
 //! cargo run --release -p mocap-infer --example precision -- MODEL.onnx [OTHER.onnx ...]
