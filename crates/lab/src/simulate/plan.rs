@@ -252,8 +252,9 @@ pub fn plan(
             _ => (holdouts.test_subjects, false, SUBJECTS_PER_CLIP),
         };
         let span = range.1 - range.0 + 1;
-        for j in 0..players.clamp(1, span) {
-            let subject = range.0 + ((k as u32) * 7 + j * span / players.clamp(1, span)) % span;
+        let players = players.clamp(1, span);
+        for j in 0..players {
+            let subject = range.0 + ((k as u32) * 7 + j * span / players) % span;
             let id = format!("{}_s{subject:03}_bvh_{}", category.name(), clip.stem());
             let motion = MotionChoice::Bvh(Arc::clone(clip));
             planner.push(category, id, subject, motion, None, None, augment);
