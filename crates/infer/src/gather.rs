@@ -6,13 +6,21 @@
 //! node of an optimised plan for [`PreparedGather`], which resolved the same offsets once
 //! and copies the same values in the same order: the outputs are unchanged to the bit
 //! (a test runs every committed model both ways).
+//!
+//! The exports standardise the whole window first, `(x - mean) / std`, which tract plans
+//! as a broadcast `Sub` and a `Mul` by the reciprocal, each a pass over the window through
+//! ndarray's generic path (together a twentieth of a hybrid replay). Where a prepared
+//! gather reads that window, it takes over both steps ([`fuse_standardisation`]): the same
+//! subtraction and product in `f32` for each value it copies, so again the same bits.
 
 use std::sync::Arc;
 
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 use tract_onnx::tract_core::ops::array::Gather;
+use tract_onnx::tract_core::ops::binary::TypedBinOp;
 use tract_onnx::tract_core::ops::konst::Const;
+use tract_onnx::tract_core::ops::math::{Mul, Sub};
 
 /// `Gather` of a plain `f32` tensor along `axis` by constant indices, resolved to
 /// non-negative offsets when the plan was made. Its second input (the indices' constant)
@@ -23,7 +31,29 @@ pub(crate) struct PreparedGather {
     /// The data's length along `axis` the offsets were resolved for.
     axis_len: usize,
     offsets: Arc<Vec<usize>>,
+    /// The standardisation taken over from the steps before it, if any.
+    standardise: Option<Arc<Standardisation>>,
 }
+
+/// `(x - shift) * scale` for each gathered value, with the shift and scale of its offset.
+#[derive(Debug, Clone)]
+struct Standardisation {
+    /// Per gathered value (in the order of the offsets): its offset's mean.
+    shift: Vec<f32>,
+    /// Per gathered value: its offset's reciprocal standard deviation, as tract made it.
+    scale: Vec<f32>,
+}
+
+/// Equal when every constant has the same bits (so a NaN equals itself, as tract's plan
+/// comparisons need).
+impl PartialEq for Standardisation {
+    fn eq(&self, other: &Self) -> bool {
+        let bits = |values: &[f32]| values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        bits(&self.shift) == bits(&other.shift) && bits(&self.scale) == bits(&other.scale)
+    }
+}
+
+impl Eq for Standardisation {}
 
 impl Op for PreparedGather {
     fn name(&self) -> StaticName {
@@ -52,7 +82,15 @@ impl EvalOp for PreparedGather {
         let input = plain.as_slice::<f32>()?;
         let mut values = Vec::with_capacity(outer * self.offsets.len() * inner);
         for block in input.chunks_exact(axis_len * inner).take(outer) {
-            if inner == 1 {
+            if let Some(standardise) = &self.standardise {
+                // Fused only where `inner == 1` (`fuse_standardisation`).
+                values.extend(
+                    self.offsets
+                        .iter()
+                        .zip(standardise.shift.iter().zip(&standardise.scale))
+                        .map(|(&offset, (&shift, &scale))| (block[offset] - shift) * scale),
+                );
+            } else if inner == 1 {
                 // One value per index (the window's features): no slice copy per value.
                 values.extend(self.offsets.iter().map(|&offset| block[offset]));
             } else {
@@ -144,6 +182,97 @@ pub(crate) fn prepare(model: &mut TypedModel) {
             axis,
             axis_len,
             offsets: Arc::new(offsets),
+            standardise: None,
         });
     }
+    fuse_standardisation(model);
+}
+
+/// Where a prepared gather along the last axis of a rank-2 window reads `(x - c1) * c2`
+/// (tract's plan of the exports' `(x - mean) / std`, constants of one value per position
+/// along that axis, each step read by nothing else), rewires it to read `x` and do both
+/// steps itself. A graph of any other form is left as it is.
+fn fuse_standardisation(model: &mut TypedModel) {
+    let mut fused = 0;
+    for id in 0..model.nodes().len() {
+        let Some((source, op)) = standardised(model, id) else {
+            continue;
+        };
+        let node = model.node(id);
+        let (name, indices) = (node.name.clone(), node.inputs[1]);
+        let mut patch = TypedModelPatch::new("standardise in the prepared gather");
+        let wired = patch
+            .tap_model(model, source)
+            .and_then(|x| Ok((x, patch.tap_model(model, indices)?)))
+            .and_then(|(x, indices)| patch.wire_node(name, op, &[x, indices]))
+            .and_then(|out| patch.shunt_outside(model, OutletId::new(id, 0), out[0]));
+        if wired.is_ok() && patch.apply(model).is_ok() {
+            fused += 1;
+        }
+    }
+    // The steps left behind are read by nothing; the plan, made from the outputs, would
+    // skip them anyway, and fails to build the same way whether or not they are dropped.
+    if fused > 0 {
+        let _ = model.compact();
+    }
+}
+
+/// Whether a prepared gather of `model` standardises what it copies.
+#[cfg(test)]
+pub(crate) fn standardises(model: &TypedModel) -> bool {
+    model.nodes().iter().any(|node| {
+        node.op_as::<PreparedGather>()
+            .is_some_and(|gather| gather.standardise.is_some())
+    })
+}
+
+/// For the prepared gather `id`, the outlet its window's standardisation reads and the
+/// gather that takes the standardisation over, if it has that form.
+fn standardised(model: &TypedModel, id: usize) -> Option<(OutletId, PreparedGather)> {
+    let node = model.node(id);
+    let gather = node.op_as::<PreparedGather>()?;
+    let window = model.outlet_fact(node.inputs[0]).ok()?;
+    if gather.standardise.is_some() || gather.axis != 1 || window.rank() != 2 {
+        return None;
+    }
+    // A step of the form `input[0] op constant` (for `Mul`, the constant on either side)
+    // whose output only the next step reads; its other input and the constant.
+    let step = |outlet: OutletId, commutes: bool, is_op: fn(&TypedBinOp) -> bool| {
+        let node = model.node(outlet.node);
+        let bin = node.op_as::<TypedBinOp>()?;
+        let alone = model.outlet_successors(outlet).len() == 1
+            && !model.output_outlets().ok()?.contains(&outlet);
+        if !is_op(bin) || bin.1.is_some() || !alone || node.inputs.len() != 2 {
+            return None;
+        }
+        let constant = |at: usize| {
+            let value = model.node(node.inputs[at].node).op_as::<Const>()?.val();
+            let plain = value.try_as_plain_ram().ok()?;
+            let values = plain.as_slice::<f32>().ok()?;
+            let shape_ok = matches!(value.shape(), [n] | [1, n] if *n == gather.axis_len);
+            shape_ok.then(|| values.to_vec())
+        };
+        match constant(1) {
+            Some(values) => Some((node.inputs[0], values)),
+            None if commutes => constant(0).map(|values| (node.inputs[1], values)),
+            None => None,
+        }
+    };
+    let (difference, scale) = step(node.inputs[0], true, |bin| bin.0.is::<Mul>())?;
+    let (source, shift) = step(difference, false, |bin| bin.0.is::<Sub>())?;
+    let same_window = model.outlet_fact(source).ok()?;
+    if same_window.datum_type != f32::datum_type() || same_window.shape != window.shape {
+        return None;
+    }
+    let per_value = |values: &[f32]| gather.offsets.iter().map(|&o| values[o]).collect();
+    Some((
+        source,
+        PreparedGather {
+            standardise: Some(Arc::new(Standardisation {
+                shift: per_value(&shift),
+                scale: per_value(&scale),
+            })),
+            ..gather.clone()
+        },
+    ))
 }

@@ -800,7 +800,7 @@ mod tests {
 
     #[test]
     fn prepared_gathers_answer_bit_for_bit_as_tract_own_gather() {
-        let mut prepared_somewhere = 0;
+        let (mut prepared_somewhere, mut standardised_somewhere) = (0, 0);
         for (name, bytes, kind) in all_models() {
             let metadata = OnnxModel::metadata_from_bytes(&bytes).unwrap();
             let (spec, io) = (metadata.spec, metadata.io);
@@ -818,6 +818,22 @@ mod tests {
             };
             assert!(!has(&stock), "{name}");
             prepared_somewhere += usize::from(has(&prepared));
+            let plan_ops = |model: &OnnxModel| {
+                let nodes = model.state.model().nodes();
+                nodes
+                    .iter()
+                    .map(|n| n.op.name().to_string())
+                    .collect::<Vec<_>>()
+            };
+            // Where the window's standardisation went into the gather, its steps are gone.
+            let fused = gather::standardises(prepared.state.model());
+            standardised_somewhere += usize::from(fused);
+            if fused {
+                let (stock_ops, ops) = (plan_ops(&stock), plan_ops(&prepared));
+                let count = |ops: &[String], op: &str| ops.iter().filter(|o| *o == op).count();
+                assert_eq!(count(&ops, "Sub"), count(&stock_ops, "Sub") - 1, "{name}");
+                assert_eq!(count(&ops, "Mul"), count(&stock_ops, "Mul") - 1, "{name}");
+            }
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             // Several calls, so a recurrent model's carried state is compared too.
             for call in 0..4 {
@@ -841,8 +857,8 @@ mod tests {
         // The shipped local networks select their inputs with a gather; the test is void
         // if none was replaced.
         assert!(
-            prepared_somewhere >= 4,
-            "{prepared_somewhere} models prepared"
+            prepared_somewhere >= 4 && standardised_somewhere >= 4,
+            "{prepared_somewhere} models prepared, {standardised_somewhere} standardising"
         );
     }
 
