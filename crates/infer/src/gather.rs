@@ -18,9 +18,10 @@ use std::sync::Arc;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::*;
 use tract_onnx::tract_core::ops::array::Gather;
-use tract_onnx::tract_core::ops::binary::TypedBinOp;
+use tract_onnx::tract_core::ops::binary::{OptBinChain, TypedBinOp};
 use tract_onnx::tract_core::ops::konst::Const;
 use tract_onnx::tract_core::ops::math::{Mul, Sub};
+use tract_onnx::tract_core::tract_linalg::multithread::BShare;
 
 /// `Gather` of a plain `f32` tensor along `axis` by constant indices, resolved to
 /// non-negative offsets when the plan was made. Its second input (the indices' constant)
@@ -227,7 +228,8 @@ pub(crate) fn standardises(model: &TypedModel) -> bool {
 }
 
 /// For the prepared gather `id`, the outlet its window's standardisation reads and the
-/// gather that takes the standardisation over, if it has that form.
+/// gather that takes the standardisation over, if it has that form: tract plans it as two
+/// broadcast steps for a batch of frames, and as one fused chain of both for a single one.
 fn standardised(model: &TypedModel, id: usize) -> Option<(OutletId, PreparedGather)> {
     let node = model.node(id);
     let gather = node.op_as::<PreparedGather>()?;
@@ -235,31 +237,59 @@ fn standardised(model: &TypedModel, id: usize) -> Option<(OutletId, PreparedGath
     if gather.standardise.is_some() || gather.axis != 1 || window.rank() != 2 {
         return None;
     }
-    // A step of the form `input[0] op constant` (for `Mul`, the constant on either side)
-    // whose output only the next step reads; its other input and the constant.
+    // A step's output read only by the next step (and not a model output).
+    let alone = |outlet: OutletId| {
+        model.outlet_successors(outlet).len() == 1
+            && model
+                .output_outlets()
+                .is_ok_and(|outputs| !outputs.contains(&outlet))
+    };
+    // A constant of one value per position along the gathered axis.
+    let constant = |outlet: OutletId| {
+        let value = model.node(outlet.node).op_as::<Const>()?.val();
+        let plain = value.try_as_plain_ram().ok()?;
+        let values = plain.as_slice::<f32>().ok()?;
+        let shape_ok = matches!(value.shape(), [n] | [1, n] if *n == gather.axis_len);
+        shape_ok.then(|| values.to_vec())
+    };
+    // `input[0] op constant` (for `Mul`, the constant on either side): its other input and
+    // the constant.
     let step = |outlet: OutletId, commutes: bool, is_op: fn(&TypedBinOp) -> bool| {
         let node = model.node(outlet.node);
         let bin = node.op_as::<TypedBinOp>()?;
-        let alone = model.outlet_successors(outlet).len() == 1
-            && !model.output_outlets().ok()?.contains(&outlet);
-        if !is_op(bin) || bin.1.is_some() || !alone || node.inputs.len() != 2 {
+        if !is_op(bin) || bin.1.is_some() || !alone(outlet) || node.inputs.len() != 2 {
             return None;
         }
-        let constant = |at: usize| {
-            let value = model.node(node.inputs[at].node).op_as::<Const>()?.val();
-            let plain = value.try_as_plain_ram().ok()?;
-            let values = plain.as_slice::<f32>().ok()?;
-            let shape_ok = matches!(value.shape(), [n] | [1, n] if *n == gather.axis_len);
-            shape_ok.then(|| values.to_vec())
-        };
-        match constant(1) {
+        match constant(node.inputs[1]) {
             Some(values) => Some((node.inputs[0], values)),
-            None if commutes => constant(0).map(|values| (node.inputs[1], values)),
+            None if commutes => constant(node.inputs[0]).map(|values| (node.inputs[1], values)),
             None => None,
         }
     };
-    let (difference, scale) = step(node.inputs[0], true, |bin| bin.0.is::<Mul>())?;
-    let (source, shift) = step(difference, false, |bin| bin.0.is::<Sub>())?;
+    let two_steps = || {
+        let (difference, scale) = step(node.inputs[0], true, |bin| bin.0.is::<Mul>())?;
+        let (source, shift) = step(difference, false, |bin| bin.0.is::<Sub>())?;
+        Some((source, shift, scale))
+    };
+    // One chain `(a - b1) * b2`, each operand a row the window's rows share.
+    let chain = || {
+        let outlet = node.inputs[0];
+        let chain_node = model.node(outlet.node);
+        let steps = &chain_node.op_as::<OptBinChain>()?.steps;
+        let lockstep = |at: usize| steps[at].share == BShare::Lockstep;
+        if steps.len() != 2 || chain_node.inputs.len() != 3 || !alone(outlet) {
+            return None;
+        }
+        if !(steps[0].binop.is::<Sub>() && steps[1].binop.is::<Mul>())
+            || !(lockstep(0) && lockstep(1))
+        {
+            return None;
+        }
+        let shift = constant(chain_node.inputs[1])?;
+        let scale = constant(chain_node.inputs[2])?;
+        Some((chain_node.inputs[0], shift, scale))
+    };
+    let (source, shift, scale) = two_steps().or_else(chain)?;
     let same_window = model.outlet_fact(source).ok()?;
     if same_window.datum_type != f32::datum_type() || same_window.shape != window.shape {
         return None;

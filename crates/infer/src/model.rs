@@ -800,66 +800,86 @@ mod tests {
 
     #[test]
     fn prepared_gathers_answer_bit_for_bit_as_tract_own_gather() {
-        let (mut prepared_somewhere, mut standardised_somewhere) = (0, 0);
+        // tract plans the window's standardisation one way for one frame and another for a
+        // batch; both are fused, so both are compared.
+        let (mut prepared_somewhere, mut standardised) = (0, [0; 2]);
         for (name, bytes, kind) in all_models() {
             let metadata = OnnxModel::metadata_from_bytes(&bytes).unwrap();
             let (spec, io) = (metadata.spec, metadata.io);
-            let batch = if io.state_len == 0 { 5 } else { 1 };
-            let joints = spec.skeleton().joints().len();
-            let mut stock = OnnxModel::plan(&bytes, &spec, kind, batch, false).unwrap();
-            let mut prepared = OnnxModel::plan(&bytes, &spec, kind, batch, true).unwrap();
-            let has = |model: &OnnxModel| {
-                model
-                    .state
-                    .model()
-                    .nodes()
-                    .iter()
-                    .any(|node| node.op_is::<gather::PreparedGather>())
-            };
-            assert!(!has(&stock), "{name}");
-            prepared_somewhere += usize::from(has(&prepared));
-            let plan_ops = |model: &OnnxModel| {
-                let nodes = model.state.model().nodes();
-                nodes
-                    .iter()
-                    .map(|n| n.op.name().to_string())
-                    .collect::<Vec<_>>()
-            };
-            // Where the window's standardisation went into the gather, its steps are gone.
-            let fused = gather::standardises(prepared.state.model());
-            standardised_somewhere += usize::from(fused);
-            if fused {
-                let (stock_ops, ops) = (plan_ops(&stock), plan_ops(&prepared));
-                let count = |ops: &[String], op: &str| ops.iter().filter(|o| *o == op).count();
-                assert_eq!(count(&ops, "Sub"), count(&stock_ops, "Sub") - 1, "{name}");
-                assert_eq!(count(&ops, "Mul"), count(&stock_ops, "Mul") - 1, "{name}");
-            }
-            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            // Several calls, so a recurrent model's carried state is compared too.
-            for call in 0..4 {
-                let features: Vec<f32> = (0..batch * spec.input_len())
-                    .map(|i| ((i + 977 * call) as f32 * 0.37).sin() * 2.0)
-                    .collect();
-                let baseline: Vec<f32> = (0..batch * joints)
-                    .flat_map(|i| {
-                        let a = ((i + call) as f32 * 0.11).sin() * 0.5;
-                        [a.cos(), a.sin(), 0.0, 0.0]
-                    })
-                    .collect();
-                let baseline = io.baseline_input.then_some(&baseline[..]);
-                let expected = stock.run_with(&features, baseline).unwrap();
-                let (values, gate) = (bits(expected.values), expected.gate.map(bits));
-                let found = prepared.run_with(&features, baseline).unwrap();
-                assert_eq!(bits(found.values), values, "{name}, call {call}");
-                assert_eq!(found.gate.map(bits), gate, "{name}, gate of call {call}");
+            let batches: &[usize] = if io.state_len == 0 { &[1, 5] } else { &[1] };
+            for (which, &batch) in batches.iter().enumerate() {
+                let name = format!("{name}, {batch} frames per run");
+                let fused = prepared_gather_runs_as_tract(&bytes, &spec, io, kind, batch, &name);
+                prepared_somewhere += usize::from(fused.is_some());
+                standardised[which] += usize::from(fused == Some(true));
             }
         }
-        // The shipped local networks select their inputs with a gather; the test is void
-        // if none was replaced.
+        // The shipped local networks select their inputs with a gather from the window
+        // they standardise; the test is void if none was replaced or none fused.
         assert!(
-            prepared_somewhere >= 4 && standardised_somewhere >= 4,
-            "{prepared_somewhere} models prepared, {standardised_somewhere} standardising"
+            prepared_somewhere >= 8 && standardised.iter().all(|&n| n >= 4),
+            "{prepared_somewhere} plans prepared, {standardised:?} standardising"
         );
+    }
+
+    /// Runs `bytes` planned for `batch` frames with tract's gathers and with prepared ones
+    /// and asserts the same bits; whether a gather was prepared, and if so whether it
+    /// took the standardisation over (and the plan lost its elementwise steps).
+    fn prepared_gather_runs_as_tract(
+        bytes: &[u8],
+        spec: &FeatureSpec,
+        io: ModelIo,
+        kind: OutputKind,
+        batch: usize,
+        name: &str,
+    ) -> Option<bool> {
+        let joints = spec.skeleton().joints().len();
+        let mut stock = OnnxModel::plan(bytes, spec, kind, batch, false).unwrap();
+        let mut prepared = OnnxModel::plan(bytes, spec, kind, batch, true).unwrap();
+        let has = |model: &OnnxModel| {
+            model
+                .state
+                .model()
+                .nodes()
+                .iter()
+                .any(|node| node.op_is::<gather::PreparedGather>())
+        };
+        assert!(!has(&stock), "{name}");
+        // Elementwise steps: tract's `Sub`, `Mul`, `OptSubUnicast`, `OptBinChain(Sub+Mul)`...
+        let elementwise = |model: &OnnxModel| {
+            let step = |name: &str| {
+                ["Sub", "Mul"].contains(&name)
+                    || name.starts_with("OptBinChain")
+                    || (name.starts_with("Opt")
+                        && (name.ends_with("Unicast") || name.ends_with("ByScalar")))
+            };
+            let nodes = model.state.model().nodes();
+            nodes.iter().filter(|n| step(&n.op.name())).count()
+        };
+        let fused = gather::standardises(prepared.state.model());
+        if fused {
+            assert!(elementwise(&prepared) < elementwise(&stock), "{name}");
+        }
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        // Several calls, so a recurrent model's carried state is compared too.
+        for call in 0..4 {
+            let features: Vec<f32> = (0..batch * spec.input_len())
+                .map(|i| ((i + 977 * call) as f32 * 0.37).sin() * 2.0)
+                .collect();
+            let baseline: Vec<f32> = (0..batch * joints)
+                .flat_map(|i| {
+                    let a = ((i + call) as f32 * 0.11).sin() * 0.5;
+                    [a.cos(), a.sin(), 0.0, 0.0]
+                })
+                .collect();
+            let baseline = io.baseline_input.then_some(&baseline[..]);
+            let expected = stock.run_with(&features, baseline).unwrap();
+            let (values, gate) = (bits(expected.values), expected.gate.map(bits));
+            let found = prepared.run_with(&features, baseline).unwrap();
+            assert_eq!(bits(found.values), values, "{name}, call {call}");
+            assert_eq!(found.gate.map(bits), gate, "{name}, gate of call {call}");
+        }
+        has(&prepared).then_some(fused)
     }
 
     #[test]
