@@ -280,9 +280,8 @@ fn standardised(model: &TypedModel, id: usize) -> Option<(OutletId, PreparedGath
         if steps.len() != 2 || chain_node.inputs.len() != 3 || !alone(outlet) {
             return None;
         }
-        if !(steps[0].binop.is::<Sub>() && steps[1].binop.is::<Mul>())
-            || !(lockstep(0) && lockstep(1))
-        {
+        let sub_then_mul = steps[0].binop.is::<Sub>() && steps[1].binop.is::<Mul>();
+        if !(sub_then_mul && lockstep(0) && lockstep(1)) {
             return None;
         }
         let shift = constant(chain_node.inputs[1])?;
