@@ -32,6 +32,9 @@ pub(crate) struct PreparedGather {
     /// The data's length along `axis` the offsets were resolved for.
     axis_len: usize,
     offsets: Arc<Vec<usize>>,
+    /// The offsets as runs of consecutive ones, `(first, length)` (the local networks'
+    /// 2520 values are 112 runs: a slice copy each, not a lookup per value).
+    runs: Arc<Vec<(usize, usize)>>,
     /// The standardisation taken over from the steps before it, if any.
     standardise: Option<Arc<Standardisation>>,
 }
@@ -83,21 +86,23 @@ impl EvalOp for PreparedGather {
         let input = plain.as_slice::<f32>()?;
         let mut values = Vec::with_capacity(outer * self.offsets.len() * inner);
         for block in input.chunks_exact(axis_len * inner).take(outer) {
-            if let Some(standardise) = &self.standardise {
-                // Fused only where `inner == 1` (`fuse_standardisation`).
-                values.extend(
-                    self.offsets
-                        .iter()
-                        .zip(standardise.shift.iter().zip(&standardise.scale))
-                        .map(|(&offset, (&shift, &scale))| (block[offset] - shift) * scale),
-                );
-            } else if inner == 1 {
-                // One value per index (the window's features): no slice copy per value.
-                values.extend(self.offsets.iter().map(|&offset| block[offset]));
-            } else {
-                for &offset in self.offsets.iter() {
-                    values.extend_from_slice(&block[offset * inner..][..inner]);
+            let mut at = 0;
+            for &(first, len) in self.runs.iter() {
+                let run = &block[first * inner..(first + len) * inner];
+                match &self.standardise {
+                    // Fused only where `inner == 1` (`fuse_standardisation`).
+                    Some(standardise) => {
+                        let shift = &standardise.shift[at..at + len];
+                        let scale = &standardise.scale[at..at + len];
+                        values.extend(
+                            run.iter()
+                                .zip(shift.iter().zip(scale))
+                                .map(|(&x, (&shift, &scale))| (x - shift) * scale),
+                        );
+                    }
+                    None => values.extend_from_slice(run),
                 }
+                at += len;
             }
         }
         Ok(tvec!(
@@ -182,11 +187,24 @@ pub(crate) fn prepare(model: &mut TypedModel) {
         model.node_mut(id).op = Box::new(PreparedGather {
             axis,
             axis_len,
+            runs: Arc::new(runs_of(&offsets)),
             offsets: Arc::new(offsets),
             standardise: None,
         });
     }
     fuse_standardisation(model);
+}
+
+/// `offsets` as runs of consecutive offsets, `(first, length)`, in order.
+fn runs_of(offsets: &[usize]) -> Vec<(usize, usize)> {
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for &offset in offsets {
+        match runs.last_mut() {
+            Some((first, len)) if *first + *len == offset => *len += 1,
+            _ => runs.push((offset, 1)),
+        }
+    }
+    runs
 }
 
 /// Where a prepared gather along the last axis of a rank-2 window reads `(x - c1) * c2`
@@ -304,4 +322,19 @@ fn standardised(model: &TypedModel, id: usize) -> Option<(OutletId, PreparedGath
             ..gather.clone()
         },
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::runs_of;
+
+    #[test]
+    fn runs_cover_the_offsets_in_order() {
+        let offsets = [3, 4, 5, 9, 0, 1, 1, 2, 7];
+        let runs = runs_of(&offsets);
+        assert_eq!(runs, [(3, 3), (9, 1), (0, 2), (1, 2), (7, 1)]);
+        let expanded: Vec<usize> = runs.iter().flat_map(|&(f, n)| f..f + n).collect();
+        assert_eq!(expanded, offsets);
+        assert!(runs_of(&[]).is_empty());
+    }
 }
