@@ -240,18 +240,8 @@ fn same_trial(entry: &ManifestEntry, trial: &PlannedTrial) -> bool {
         && entry.imus_per_segment == plan.imus_per_segment
         && entry.seconds == plan.seconds
         && entry.mirrored == plan.mirrored
-        && same_warp(entry.time_warp, plan.time_warp)
+        && entry.time_warp == plan.time_warp
         && entry.category == trial.category
-}
-
-/// The manifest's warp read back is the plan's to within a few ulps: serde_json parses
-/// floats to the nearest double only with its `float_roundtrip` feature, so an exact
-/// comparison took about one trained trial in five for unfinished and simulated it again.
-fn same_warp(recorded: Option<f64>, planned: Option<f64>) -> bool {
-    match (recorded, planned) {
-        (Some(a), Some(b)) => (a - b).abs() <= 4.0 * f64::EPSILON * b.abs(),
-        (a, b) => a == b,
-    }
 }
 
 fn write_trial(
@@ -539,20 +529,15 @@ mod tests {
 
     #[test]
     fn a_finished_trial_is_recognised_after_its_warp_went_through_the_manifest() {
+        // serde_json reads a float back to the nearest double only with its
+        // `float_roundtrip` feature (the workspace turns it on); without it 75 of the default
+        // plan's warps came back an ulp off, and a resume simulated those trials again.
         let trials = plan(&settings(1), &HoldOuts::default(), &[]);
         let warps: Vec<f64> = trials.iter().filter_map(|t| t.plan.time_warp).collect();
         assert!(warps.len() > 100);
-        let mut inexact = 0;
         for warp in warps {
             let read: f64 = serde_json::from_str(&serde_json::to_string(&warp).unwrap()).unwrap();
-            inexact += usize::from(read != warp);
-            assert!(
-                same_warp(Some(read), Some(warp)),
-                "{warp} read back as {read}"
-            );
+            assert_eq!(read.to_bits(), warp.to_bits(), "{warp} read back as {read}");
         }
-        eprintln!("{inexact} warps read back off by an ulp or so");
-        assert!(!same_warp(Some(1.0), Some(1.0 + 1e-9)) && !same_warp(None, Some(1.0)));
-        assert!(same_warp(None, None));
     }
 }
