@@ -39,8 +39,9 @@ pub const MAX_REPLAY_LANES: usize = 4;
 /// Frames held per release when helper threads share the network's runs: each release
 /// waits for the last chunk in flight, so the fewer releases the less the cores idle (on 2
 /// cores, e2e / hybrid: 826× / 793× real time at 32 frames, 998–1007× / 923–946× at 128,
-/// 1009–1040× / 931–965× at 256; `cargo bench -p mocap-pipeline --bench pipeline --
-/// replay/`).
+/// 1009–1040× / 931–965× at 256, measured before the standardisation went into the
+/// prepared gather; 1070–1088× / 1052–1068× at 256 since; `cargo bench -p mocap-pipeline
+/// --bench pipeline -- replay/`).
 pub const SHARED_REPLAY_BATCH: usize = 256;
 
 /// Threads a replay of one recording runs its network on: one per core, at most
