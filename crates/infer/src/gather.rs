@@ -11,7 +11,8 @@
 //! as a broadcast `Sub` and a `Mul` by the reciprocal, each a pass over the window through
 //! ndarray's generic path (together a twentieth of a hybrid replay). Where a prepared
 //! gather reads that window, it takes over both steps ([`fuse_standardisation`]): the same
-//! subtraction and product in `f32` for each value it copies, so again the same bits.
+//! subtraction and product in `f32` for each value it copies, so again the same bits. It
+//! copies runs of consecutive offsets as slices, each run standardised in one loop.
 
 use std::sync::Arc;
 
@@ -126,8 +127,9 @@ impl TypedOp for PreparedGather {
 }
 
 /// Replaces every `Gather` of a plain, non-empty `f32` tensor by constant in-range indices
-/// in `model` (an optimised plan, whose shapes are concrete) with a [`PreparedGather`];
-/// any other gather is left to tract.
+/// in `model` (an optimised plan, whose shapes are concrete) with a [`PreparedGather`],
+/// then lets each take over the window's standardisation before it where it has tract's
+/// form ([`fuse_standardisation`]); any other gather is left to tract.
 pub(crate) fn prepare(model: &mut TypedModel) {
     for id in 0..model.nodes().len() {
         let node = model.node(id);
