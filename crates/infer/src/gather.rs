@@ -32,9 +32,8 @@ pub(crate) struct PreparedGather {
     axis: usize,
     /// The data's length along `axis` the offsets were resolved for.
     axis_len: usize,
-    offsets: Arc<Vec<usize>>,
-    /// The offsets as runs of consecutive ones, `(first, length)` (the local networks'
-    /// 2520 values are 112 runs: a slice copy each, not a lookup per value).
+    /// The offsets, in order, as runs of consecutive ones, `(first, length)` (the local
+    /// networks' 2520 values are 112 runs: a slice copy each, not a lookup per value).
     runs: Arc<Vec<(usize, usize)>>,
     /// The standardisation taken over from the steps before it, if any.
     standardise: Option<Arc<Standardisation>>,
@@ -53,12 +52,30 @@ struct Standardisation {
 /// comparisons need).
 impl PartialEq for Standardisation {
     fn eq(&self, other: &Self) -> bool {
-        let bits = |values: &[f32]| values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-        bits(&self.shift) == bits(&other.shift) && bits(&self.scale) == bits(&other.scale)
+        let same = |a: &[f32], b: &[f32]| {
+            a.iter()
+                .map(|v| v.to_bits())
+                .eq(b.iter().map(|v| v.to_bits()))
+        };
+        same(&self.shift, &other.shift) && same(&self.scale, &other.scale)
     }
 }
 
 impl Eq for Standardisation {}
+
+impl PreparedGather {
+    /// The offsets one by one, in order.
+    fn offsets(&self) -> impl Iterator<Item = usize> + '_ {
+        self.runs
+            .iter()
+            .flat_map(|&(first, len)| first..first + len)
+    }
+
+    /// How many values it gathers per block.
+    fn gathered(&self) -> usize {
+        self.runs.iter().map(|&(_, len)| len).sum()
+    }
+}
 
 impl Op for PreparedGather {
     fn name(&self) -> StaticName {
@@ -81,11 +98,11 @@ impl EvalOp for PreparedGather {
             self.axis_len
         );
         let mut output_shape: TVec<usize> = shape[..self.axis].into();
-        output_shape.push(self.offsets.len());
+        output_shape.push(self.gathered());
         output_shape.extend(shape[self.axis + 1..].iter().copied());
         let plain = data.try_as_plain_ram()?;
         let input = plain.as_slice::<f32>()?;
-        let mut values = Vec::with_capacity(outer * self.offsets.len() * inner);
+        let mut values = Vec::with_capacity(outer * self.gathered() * inner);
         for block in input.chunks_exact(axis_len * inner).take(outer) {
             let mut at = 0;
             for &(first, len) in self.runs.iter() {
@@ -120,7 +137,7 @@ impl TypedOp for PreparedGather {
     fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
         let shape = &inputs[0].shape;
         let mut dims: TVec<TDim> = shape.iter().take(self.axis).cloned().collect();
-        dims.push(self.offsets.len().into());
+        dims.push(self.gathered().into());
         dims.extend(shape.iter().skip(self.axis + 1).cloned());
         Ok(tvec!(f32::fact(dims)))
     }
@@ -190,7 +207,6 @@ pub(crate) fn prepare(model: &mut TypedModel) {
             axis,
             axis_len,
             runs: Arc::new(runs_of(&offsets)),
-            offsets: Arc::new(offsets),
             standardise: None,
         });
     }
@@ -313,7 +329,7 @@ fn standardised(model: &TypedModel, id: usize) -> Option<(OutletId, PreparedGath
     if same_window.datum_type != f32::datum_type() || same_window.shape != window.shape {
         return None;
     }
-    let per_value = |values: &[f32]| gather.offsets.iter().map(|&o| values[o]).collect();
+    let per_value = |values: &[f32]| gather.offsets().map(|o| values[o]).collect();
     Some((
         source,
         PreparedGather {

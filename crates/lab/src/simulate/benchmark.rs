@@ -528,7 +528,7 @@ mod tests {
     }
 
     #[test]
-    fn a_finished_trial_is_recognised_after_its_warp_went_through_the_manifest() {
+    fn every_planned_warp_reads_back_from_the_manifest_json_to_the_bit() {
         // serde_json reads a float back to the nearest double only with its
         // `float_roundtrip` feature (the workspace turns it on); without it 75 of the default
         // plan's warps came back an ulp off, and a resume simulated those trials again.
