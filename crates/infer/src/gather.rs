@@ -102,30 +102,32 @@ impl EvalOp for PreparedGather {
         output_shape.extend(shape[self.axis + 1..].iter().copied());
         let plain = data.try_as_plain_ram()?;
         let input = plain.as_slice::<f32>()?;
-        let mut values = Vec::with_capacity(outer * self.gathered() * inner);
-        for block in input.chunks_exact(axis_len * inner).take(outer) {
+        let block_out = self.gathered() * inner;
+        // Written straight into an aligned tensor: building an ndarray first cost a second
+        // allocation and a copy of the whole output.
+        let mut output = Tensor::zero::<f32>(&output_shape)?;
+        let mut view = output.try_as_plain_ram_mut()?;
+        let values = view.as_slice_mut::<f32>()?;
+        let blocks = input.chunks_exact(axis_len * inner).take(outer);
+        for (block, out) in blocks.zip(values.chunks_exact_mut(block_out)) {
             let mut at = 0;
             for &(first, len) in self.runs.iter() {
                 let run = &block[first * inner..(first + len) * inner];
+                let dest = &mut out[at * inner..(at + len) * inner];
                 match &self.standardise {
                     // Fused only where `inner == 1` (`fuse_standardisation`).
-                    Some(standardise) => {
-                        let shift = &standardise.shift[at..at + len];
-                        let scale = &standardise.scale[at..at + len];
-                        values.extend(
-                            run.iter()
-                                .zip(shift.iter().zip(scale))
-                                .map(|(&x, (&shift, &scale))| (x - shift) * scale),
-                        );
-                    }
-                    None => values.extend_from_slice(run),
+                    Some(standardise) => standardise_run(
+                        dest,
+                        run,
+                        &standardise.shift[at..at + len],
+                        &standardise.scale[at..at + len],
+                    ),
+                    None => dest.copy_from_slice(run),
                 }
                 at += len;
             }
         }
-        Ok(tvec!(
-            tract_ndarray::ArrayD::from_shape_vec(&*output_shape, values)?.into_tvalue()
-        ))
+        Ok(tvec!(output.into_tvalue()))
     }
 
     op_out_of_plan!();
@@ -211,6 +213,16 @@ pub(crate) fn prepare(model: &mut TypedModel) {
         });
     }
     fuse_standardisation(model);
+}
+
+/// `dest[i] = (run[i] - shift[i]) * scale[i]`: the exports' standardisation, the same two
+/// `f32` operations as tract's steps (so the same bits), written in place, which compiles
+/// to vector instructions (extending a `Vec` from the same iterator stayed scalar).
+fn standardise_run(dest: &mut [f32], run: &[f32], shift: &[f32], scale: &[f32]) {
+    let values = dest.iter_mut().zip(run).zip(shift.iter().zip(scale));
+    for ((value, &x), (&shift, &scale)) in values {
+        *value = (x - shift) * scale;
+    }
 }
 
 /// `offsets` as runs of consecutive offsets, `(first, length)`, in order.

@@ -48,6 +48,7 @@ mod convert;
 mod dataset;
 mod error;
 mod gather;
+mod kernels;
 mod model;
 mod skeleton;
 mod spec;

@@ -432,6 +432,7 @@ impl OnnxModel {
         batch: usize,
         prepare_gathers: bool,
     ) -> Result<Self, ModelError> {
+        crate::kernels::choose_kernel_width();
         let (mut model, metadata) = parse(bytes)?;
         metadata.check(running, output_kind)?;
         let io = metadata.io;
@@ -796,6 +797,51 @@ mod tests {
                 (name, bytes, metadata.output_kind)
             })
             .collect()
+    }
+
+    fn has_avx512f() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        return std::arch::is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        return false;
+    }
+
+    #[test]
+    fn matmuls_are_planned_with_the_kernel_width_chosen_for_this_core() {
+        // Whether this core would take the 512-bit kernels out, asked before any plan of
+        // this test (after one, the edit is applied and the user-set check answers no).
+        let edit = crate::kernels::single_port_edit();
+        let (name, bytes, kind) = all_models()
+            .into_iter()
+            .find(|(name, _, _)| name == "e2e_default_13.onnx")
+            .expect("the shipped end-to-end model");
+        let spec = OnnxModel::metadata_from_bytes(&bytes).unwrap().spec;
+        let model = OnnxModel::plan(&bytes, &spec, kind, 1, true).unwrap();
+        let kernels: Vec<String> = model
+            .state
+            .model()
+            .nodes()
+            .iter()
+            .filter(|node| node.op.name() == "OptMatMul")
+            .map(|node| format!("{:?}", node.op))
+            .collect();
+        assert!(
+            kernels.len() >= 5,
+            "{name}: {} matrix products",
+            kernels.len()
+        );
+        let zmm = kernels
+            .iter()
+            .filter(|op| op.contains("avx512_mmm_f32"))
+            .count();
+        let isa = tract_onnx::tract_core::tract_linalg::knobs::TRACT_CPU_ISA.get();
+        if edit.is_some() || isa.as_deref() == Some("-avx512f") {
+            // Taken out here or by the user: no 512-bit f32 kernel is left to plan with.
+            assert_eq!(zmm, 0, "{name}: {kernels:?}");
+        } else if std::env::var_os("TRACT_CPU_ISA").is_none() && has_avx512f() {
+            // An AVX-512 core left as it is (two ports, or no probe): tract's zmm kernels.
+            assert!(zmm > 0, "{name}: {kernels:?}");
+        }
     }
 
     #[test]
