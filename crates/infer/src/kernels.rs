@@ -44,8 +44,8 @@ fn single_avx512_fma_port() -> bool {
 }
 
 /// Applies [`single_port_edit`] once per process, before tract first looks up a kernel
-/// (every plan of [`crate::OnnxModel`] calls it first). A process that used tract before
-/// keeps the instruction set tract fixed then.
+/// (every model this crate reads calls it first). A process that used tract before, by
+/// another path, keeps the instruction set tract fixed then.
 pub(crate) fn choose_kernel_width() {
     static CHOSEN: Once = Once::new();
     CHOSEN.call_once(|| {

@@ -432,7 +432,6 @@ impl OnnxModel {
         batch: usize,
         prepare_gathers: bool,
     ) -> Result<Self, ModelError> {
-        crate::kernels::choose_kernel_width();
         let (mut model, metadata) = parse(bytes)?;
         metadata.check(running, output_kind)?;
         let io = metadata.io;
@@ -676,6 +675,9 @@ fn input_tensor(rows: usize, len: usize) -> Result<Tensor, ModelError> {
 }
 
 fn parse(bytes: &[u8]) -> Result<(InferenceModel, ModelMetadata), ModelError> {
+    // Every use of tract here starts with a parse: the kernel width is chosen before tract
+    // first looks a kernel up (which fixes its instruction set for the process).
+    crate::kernels::choose_kernel_width();
     // The exported graph types its batch axis symbolically in value_info; tract infers every
     // shape from the fixed [1, n] input instead.
     let model = onnx()
