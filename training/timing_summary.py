@@ -26,15 +26,17 @@ def parse(lines: Iterable[str]) -> dict[str, list[dict[str, float]]]:
     rounds: dict[str, dict[int, dict[str, float]]] = defaultdict(dict)
     round_number, engine = 0, None
     for line in lines:
-        if line.startswith("round "):
+        # A timing line first, so a model file named like an engine is still a model.
+        if match := _TIMING.match(line):
+            if engine is not None:
+                model, median = match.group(1), float(match.group(2))
+                rounds[model].setdefault(round_number, {})[engine] = median
+        elif line.startswith("round "):
             round_number += 1
-        elif line.lstrip().startswith("tract"):
+        elif line.lstrip().startswith("tract ("):
             engine = "tract"
-        elif line.lstrip().startswith("onnxruntime"):
+        elif line.lstrip().startswith("onnxruntime "):
             engine = "ort1" if ", 1 threads" in line else "ort"
-        elif (match := _TIMING.match(line)) and engine is not None:
-            model, median = match.group(1), float(match.group(2))
-            rounds[model].setdefault(round_number, {})[engine] = median
     return {
         model: [r for _, r in sorted(by_round.items()) if {"tract", "ort", "ort1"} <= r.keys()]
         for model, by_round in rounds.items()

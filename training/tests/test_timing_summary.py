@@ -36,3 +36,12 @@ def test_each_round_divides_tract_by_the_faster_onnxruntime_of_that_round():
     # 40 / 64 = 0.625 and 30 / 50 = 0.6: median 0.6125, not the ratio of the best medians.
     assert "median 0.61, range 0.60-0.62 over 2 rounds" in line
     assert "best medians tract 30.0 µs, onnxruntime 50.0 µs (default threads) / 60.0 µs" in line
+
+
+def test_a_model_named_like_an_engine_is_read_as_a_model():
+    renamed = OUTPUT.replace("a.onnx", "onnxruntime_tract.onnx")
+    assert parse(renamed.splitlines())["onnxruntime_tract.onnx"][1] == {
+        "tract": 30.0,
+        "ort": 50.0,
+        "ort1": 60.0,
+    }

@@ -5,13 +5,15 @@
 //! rate of two 256-bit ones, so the wider tile gains no throughput, and its larger tiles
 //! and packing cost more at this project's shapes (12–13 rows per frame). On a 2-core
 //! AMD EPYC (Zen 4) the 256-bit kernels ran the shipped end-to-end network 11 % faster
-//! one frame per call and 13 % faster 16 and 64 frames per call (README). tract already
+//! one frame per call and 13 % faster 16 and 64 frames per call (README). There the
+//! batched plans also answer bit for bit as one frame per call only with the 256-bit
+//! kernels, so only with them does replay batch the end-to-end network. tract already
 //! prefers its 256-bit int8 kernel on such cores, from its own port probe; this applies
 //! the same probe to the `f32` kernels by taking AVX-512F out of tract's instruction set
 //! (`TRACT_CPU_ISA=-avx512f`, which a user can also set, or override, by hand).
 //!
 //! tract fixes its instruction set at its first kernel lookup, process-wide, so the
-//! choice is made once, before the first plan ([`choose_kernel_width`]); outputs differ
+//! choice is made once, at the first model read ([`choose_kernel_width`]); outputs differ
 //! from the zmm kernels' only by `f32` rounding order, as between any two CPUs.
 
 use std::sync::Once;
