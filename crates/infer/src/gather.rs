@@ -13,6 +13,9 @@
 //! gather reads that window, it takes over both steps ([`fuse_standardisation`]): the same
 //! subtraction and product in `f32` for each value it copies, so again the same bits. It
 //! copies runs of consecutive offsets as slices, each run standardised in one loop.
+//! Where nothing gathers (the fully connected networks read the whole window), a
+//! [`PreparedStandardisation`] does both steps in one vectorised pass, again to the bit:
+//! tract's single-frame chain made a call per value, a fifth of a paper-sized MLP's call.
 
 use std::sync::Arc;
 
@@ -148,7 +151,8 @@ impl TypedOp for PreparedGather {
 /// Replaces every `Gather` of a plain, non-empty `f32` tensor by constant in-range indices
 /// in `model` (an optimised plan, whose shapes are concrete) with a [`PreparedGather`],
 /// then lets each take over the window's standardisation before it where it has tract's
-/// form ([`fuse_standardisation`]); any other gather is left to tract.
+/// form ([`fuse_standardisation`]); any other gather is left to tract. A standardisation
+/// no gather took over runs as one [`PreparedStandardisation`].
 pub(crate) fn prepare(model: &mut TypedModel) {
     for id in 0..model.nodes().len() {
         let node = model.node(id);
@@ -213,6 +217,7 @@ pub(crate) fn prepare(model: &mut TypedModel) {
         });
     }
     fuse_standardisation(model);
+    prepare_standardisation(model);
 }
 
 /// `dest[i] = (run[i] - shift[i]) * scale[i]`: the exports' standardisation, the same two
@@ -266,38 +271,73 @@ fn fuse_standardisation(model: &mut TypedModel) {
     }
 }
 
-/// Whether a prepared gather of `model` standardises what it copies.
+/// Whether a step of `model`'s plan standardises in one pass: a prepared gather that took
+/// the window's standardisation over, or a [`PreparedStandardisation`].
 #[cfg(test)]
 pub(crate) fn standardises(model: &TypedModel) -> bool {
     model.nodes().iter().any(|node| {
-        node.op_as::<PreparedGather>()
-            .is_some_and(|gather| gather.standardise.is_some())
+        node.op_is::<PreparedStandardisation>()
+            || node
+                .op_as::<PreparedGather>()
+                .is_some_and(|gather| gather.standardise.is_some())
     })
 }
 
 /// For the prepared gather `id`, the outlet its window's standardisation reads and the
-/// gather that takes the standardisation over, if it has that form: tract plans it as two
-/// broadcast steps for a batch of frames, and as one fused chain of both for a single one.
+/// gather that takes the standardisation over, if it has tract's form
+/// ([`standardisation_at`]) and is read by the gather alone.
 fn standardised(model: &TypedModel, id: usize) -> Option<(OutletId, PreparedGather)> {
     let node = model.node(id);
     let gather = node.op_as::<PreparedGather>()?;
-    let window = model.outlet_fact(node.inputs[0]).ok()?;
-    if gather.standardise.is_some() || gather.axis != 1 || window.rank() != 2 {
+    let outlet = node.inputs[0];
+    if gather.standardise.is_some() || gather.axis != 1 || !alone(model, outlet) {
         return None;
     }
-    // A step's output read only by the next step (and not a model output).
-    let alone = |outlet: OutletId| {
-        model.outlet_successors(outlet).len() == 1
-            && model
-                .output_outlets()
-                .is_ok_and(|outputs| !outputs.contains(&outlet))
+    let (source, shift, scale) = standardisation_at(model, outlet)?;
+    let per_value = |values: &[f32]| gather.offsets().map(|o| values[o]).collect();
+    Some((
+        source,
+        PreparedGather {
+            standardise: Some(Arc::new(Standardisation {
+                shift: per_value(&shift),
+                scale: per_value(&scale),
+            })),
+            ..gather.clone()
+        },
+    ))
+}
+
+/// Whether `outlet` is read by one step only, and is not a model output.
+fn alone(model: &TypedModel, outlet: OutletId) -> bool {
+    model.outlet_successors(outlet).len() == 1
+        && model
+            .output_outlets()
+            .is_ok_and(|outputs| !outputs.contains(&outlet))
+}
+
+/// If `outlet` is a rank-2 `f32` window standardised as `(x - shift) * scale`, tract's plan
+/// of the exports' `(x - mean) / std` with constants of one value per position along the
+/// last axis: `x`'s outlet, the shift and the scale. tract plans it as two broadcast steps
+/// for a batch of frames, and as one fused chain of both for a single one; the difference
+/// must be read by the product alone.
+fn standardisation_at(
+    model: &TypedModel,
+    outlet: OutletId,
+) -> Option<(OutletId, Vec<f32>, Vec<f32>)> {
+    let window = model.outlet_fact(outlet).ok()?;
+    let [_, width] = window.shape.as_concrete()? else {
+        return None;
     };
-    // A constant of one value per position along the gathered axis.
+    let width = *width;
+    if window.datum_type != f32::datum_type() {
+        return None;
+    }
+    // A constant of one value per position along the last axis.
     let constant = |outlet: OutletId| {
         let value = model.node(outlet.node).op_as::<Const>()?.val();
         let plain = value.try_as_plain_ram().ok()?;
         let values = plain.as_slice::<f32>().ok()?;
-        let shape_ok = matches!(value.shape(), [n] | [1, n] if *n == gather.axis_len);
+        let shape_ok = matches!(value.shape(), [n] | [1, n] if *n == width);
         shape_ok.then(|| values.to_vec())
     };
     // `input[0] op constant` (for `Mul`, the constant on either side): its other input and
@@ -305,7 +345,7 @@ fn standardised(model: &TypedModel, id: usize) -> Option<(OutletId, PreparedGath
     let step = |outlet: OutletId, commutes: bool, is_op: fn(&TypedBinOp) -> bool| {
         let node = model.node(outlet.node);
         let bin = node.op_as::<TypedBinOp>()?;
-        if !is_op(bin) || bin.1.is_some() || !alone(outlet) || node.inputs.len() != 2 {
+        if !is_op(bin) || bin.1.is_some() || node.inputs.len() != 2 {
             return None;
         }
         match constant(node.inputs[1]) {
@@ -315,17 +355,19 @@ fn standardised(model: &TypedModel, id: usize) -> Option<(OutletId, PreparedGath
         }
     };
     let two_steps = || {
-        let (difference, scale) = step(node.inputs[0], true, |bin| bin.0.is::<Mul>())?;
+        let (difference, scale) = step(outlet, true, |bin| bin.0.is::<Mul>())?;
+        if !alone(model, difference) {
+            return None;
+        }
         let (source, shift) = step(difference, false, |bin| bin.0.is::<Sub>())?;
         Some((source, shift, scale))
     };
     // One chain `(a - b1) * b2`, each operand a row the window's rows share.
     let chain = || {
-        let outlet = node.inputs[0];
         let chain_node = model.node(outlet.node);
         let steps = &chain_node.op_as::<OptBinChain>()?.steps;
         let lockstep = |at: usize| steps[at].share == BShare::Lockstep;
-        if steps.len() != 2 || chain_node.inputs.len() != 3 || !alone(outlet) {
+        if steps.len() != 2 || chain_node.inputs.len() != 3 {
             return None;
         }
         let sub_then_mul = steps[0].binop.is::<Sub>() && steps[1].binop.is::<Mul>();
@@ -338,20 +380,85 @@ fn standardised(model: &TypedModel, id: usize) -> Option<(OutletId, PreparedGath
     };
     let (source, shift, scale) = two_steps().or_else(chain)?;
     let same_window = model.outlet_fact(source).ok()?;
-    if same_window.datum_type != f32::datum_type() || same_window.shape != window.shape {
-        return None;
+    (same_window.datum_type == f32::datum_type() && same_window.shape == window.shape)
+        .then_some((source, shift, scale))
+}
+
+/// The window's standardisation `(x - shift) * scale` in one pass, where no prepared gather
+/// takes it over: the same two `f32` operations per value, so the same bits.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct PreparedStandardisation {
+    standardise: Arc<Standardisation>,
+}
+
+impl Op for PreparedStandardisation {
+    fn name(&self) -> StaticName {
+        "PreparedStandardisation".into()
     }
-    let per_value = |values: &[f32]| gather.offsets().map(|o| values[o]).collect();
-    Some((
-        source,
-        PreparedGather {
-            standardise: Some(Arc::new(Standardisation {
-                shift: per_value(&shift),
-                scale: per_value(&scale),
-            })),
-            ..gather.clone()
-        },
-    ))
+
+    op_as_typed_op!();
+}
+
+impl EvalOp for PreparedStandardisation {
+    fn eval(&self, _: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
+        let data = &inputs[0];
+        let width = self.standardise.shift.len();
+        ensure!(
+            data.rank() == 2 && data.shape()[1] == width,
+            "a standardisation prepared for rows of {width} run on shape {:?}",
+            data.shape()
+        );
+        let plain = data.try_as_plain_ram()?;
+        let input = plain.as_slice::<f32>()?;
+        let mut output = Tensor::zero::<f32>(data.shape())?;
+        let mut view = output.try_as_plain_ram_mut()?;
+        let values = view.as_slice_mut::<f32>()?;
+        let (shift, scale) = (&self.standardise.shift, &self.standardise.scale);
+        let rows = input
+            .chunks_exact(width)
+            .zip(values.chunks_exact_mut(width));
+        for (row, out) in rows {
+            standardise_run(out, row, shift, scale);
+        }
+        Ok(tvec!(output.into_tvalue()))
+    }
+
+    op_out_of_plan!();
+}
+
+impl TypedOp for PreparedStandardisation {
+    as_op!();
+
+    fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
+        Ok(tvec!(f32::fact(inputs[0].shape.clone())))
+    }
+}
+
+/// Replaces each standardisation of `model` left by [`fuse_standardisation`] (one of the
+/// form [`standardisation_at`] reads) with a [`PreparedStandardisation`].
+fn prepare_standardisation(model: &mut TypedModel) {
+    let mut prepared = 0;
+    for id in 0..model.nodes().len() {
+        let outlet = OutletId::new(id, 0);
+        let Some((source, shift, scale)) = standardisation_at(model, outlet) else {
+            continue;
+        };
+        let op = PreparedStandardisation {
+            standardise: Arc::new(Standardisation { shift, scale }),
+        };
+        let name = model.node(id).name.clone();
+        let mut patch = TypedModelPatch::new("standardise in one pass");
+        let wired = patch
+            .tap_model(model, source)
+            .and_then(|x| patch.wire_node(name, op, &[x]))
+            .and_then(|out| patch.shunt_outside(model, outlet, out[0]));
+        if wired.is_ok() && patch.apply(model).is_ok() {
+            prepared += 1;
+        }
+    }
+    if prepared > 0 {
+        let _ = model.compact();
+    }
 }
 
 #[cfg(test)]

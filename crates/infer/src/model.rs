@@ -424,7 +424,8 @@ impl OnnxModel {
     }
 
     /// As [`OnnxModel::from_bytes_batched`]; `prepare_gathers` swaps tract's constant-index
-    /// gathers for [`gather::PreparedGather`] (false only to test that it changes nothing).
+    /// gathers for [`gather::PreparedGather`] and its window standardisation for one pass
+    /// ([`gather::prepare`]; false only to test that it changes nothing).
     fn plan(
         bytes: &[u8],
         running: &FeatureSpec,
@@ -851,6 +852,7 @@ mod tests {
         // tract plans the window's standardisation one way for one frame and another for a
         // batch; both are fused, so both are compared.
         let (mut prepared_somewhere, mut standardised) = (0, [0; 2]);
+        let mut whole_window = Vec::new();
         for (name, bytes, kind) in all_models() {
             let metadata = OnnxModel::metadata_from_bytes(&bytes).unwrap();
             let (spec, io) = (metadata.spec, metadata.io);
@@ -860,14 +862,30 @@ mod tests {
                 let fused = prepared_gather_runs_as_tract(&bytes, &spec, io, kind, batch, &name);
                 prepared_somewhere += usize::from(fused.is_some());
                 standardised[which] += usize::from(fused == Some(true));
+                let plan = OnnxModel::plan(&bytes, &spec, kind, batch, true).unwrap();
+                let nodes = plan.state.model().nodes();
+                if nodes
+                    .iter()
+                    .any(|n| n.op_is::<gather::PreparedStandardisation>())
+                {
+                    whole_window.push(name);
+                }
             }
         }
         // The shipped local networks select their inputs with a gather from the window
-        // they standardise; the test is void if none was replaced or none fused.
+        // they standardise, the paper-sized MLPs read it whole; the test is void if none
+        // was replaced or none fused.
         assert!(
             prepared_somewhere >= 8 && standardised.iter().all(|&n| n >= 4),
             "{prepared_somewhere} plans prepared, {standardised:?} standardising"
         );
+        let paper = |size: usize| {
+            let names = whole_window.iter().filter(|n| n.contains("paper"));
+            names
+                .filter(|n| n.ends_with(&format!(", {size} frames per run")))
+                .count()
+        };
+        assert!(paper(1) >= 4 && paper(5) >= 4, "{whole_window:?}");
     }
 
     /// Runs `bytes` planned for `batch` frames with tract's gathers and with prepared ones
@@ -885,12 +903,10 @@ mod tests {
         let mut stock = OnnxModel::plan(bytes, spec, kind, batch, false).unwrap();
         let mut prepared = OnnxModel::plan(bytes, spec, kind, batch, true).unwrap();
         let has = |model: &OnnxModel| {
-            model
-                .state
-                .model()
-                .nodes()
-                .iter()
-                .any(|node| node.op_is::<gather::PreparedGather>())
+            model.state.model().nodes().iter().any(|node| {
+                node.op_is::<gather::PreparedGather>()
+                    || node.op_is::<gather::PreparedStandardisation>()
+            })
         };
         assert!(!has(&stock), "{name}");
         // Elementwise steps: tract's `Sub`, `Mul`, `OptSubUnicast`, `OptBinChain(Sub+Mul)`...
