@@ -116,18 +116,14 @@ impl EvalOp for PreparedGather {
             let mut at = 0;
             for &(first, len) in self.runs.iter() {
                 let run = &block[first * inner..(first + len) * inner];
-                let dest = &mut out[at * inner..(at + len) * inner];
-                match &self.standardise {
-                    // Fused only where `inner == 1` (`fuse_standardisation`).
-                    Some(standardise) => standardise_run(
-                        dest,
-                        run,
-                        &standardise.shift[at..at + len],
-                        &standardise.scale[at..at + len],
-                    ),
-                    None => dest.copy_from_slice(run),
-                }
+                out[at * inner..(at + len) * inner].copy_from_slice(run);
                 at += len;
+            }
+            // Standardised after the copy, in one pass over the whole block: per run, the
+            // runs' short lengths (22 values on average in the shipped models) left most values to a scalar
+            // tail. Fused only where `inner == 1` (`fuse_standardisation`).
+            if let Some(standardise) = &self.standardise {
+                standardise_in_place(out, &standardise.shift, &standardise.scale);
             }
         }
         Ok(tvec!(output.into_tvalue()))
@@ -221,12 +217,19 @@ pub(crate) fn prepare(model: &mut TypedModel) {
 }
 
 /// `dest[i] = (run[i] - shift[i]) * scale[i]`: the exports' standardisation, the same two
-/// `f32` operations as tract's steps (so the same bits), written in place, which compiles
-/// to vector instructions (extending a `Vec` from the same iterator stayed scalar).
+/// `f32` operations as tract's steps (so the same bits), written over zipped slices, which
+/// compiles to vector instructions (extending a `Vec` from the same iterator stayed scalar).
 fn standardise_run(dest: &mut [f32], run: &[f32], shift: &[f32], scale: &[f32]) {
     let values = dest.iter_mut().zip(run).zip(shift.iter().zip(scale));
     for ((value, &x), (&shift, &scale)) in values {
         *value = (x - shift) * scale;
+    }
+}
+
+/// [`standardise_run`] over `values` in place.
+fn standardise_in_place(values: &mut [f32], shift: &[f32], scale: &[f32]) {
+    for (value, (&shift, &scale)) in values.iter_mut().zip(shift.iter().zip(scale)) {
+        *value = (*value - shift) * scale;
     }
 }
 
