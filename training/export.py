@@ -161,10 +161,14 @@ def export_onnx(
 ) -> dict[str, str]:
     """Writes ``model`` to ``path`` as one self-contained ONNX file laid out as the module
     says; returns the metadata written (``extra_metadata`` is added as is, for fixtures)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     metadata = model_metadata(spec, output, manifest_hash, validation, command, model)
     metadata.update(extra_metadata or {})
+    write_onnx(onnx_graph(model, output), metadata, path)
+    return metadata
+
+
+def onnx_graph(model: Network | Normalised, output: str) -> onnx.ModelProto:
+    """``model``'s graph as the exporter writes it, without metadata."""
     model = model.eval()
     wrapper, inputs, outputs, widths = graph_io(model, output)
     wrapper.eval()
@@ -180,13 +184,18 @@ def export_onnx(
         external_data=False,
         verbose=False,
     )
-    proto = program.model_proto
+    return program.model_proto
+
+
+def write_onnx(proto: onnx.ModelProto, metadata: dict[str, str], path: str | Path) -> None:
+    """Writes ``proto`` to ``path`` carrying ``metadata`` (in its order) and nothing else."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     del proto.metadata_props[:]
     for key, value in metadata.items():
         proto.metadata_props.add(key=key, value=value)
     onnx.checker.check_model(proto)
     onnx.save_model(proto, str(path))
-    return metadata
 
 
 def read_metadata(path: str | Path) -> dict[str, str]:

@@ -251,10 +251,19 @@ class Network(nn.Module):
         if shape.architecture == "local":
             if local is None or local.indices.shape != (shape.local_units, shape.local_inputs):
                 raise ValueError(f"the local architecture needs [{shape.local_units}, {shape.local_inputs}] indices")
-            self.register_buffer("local", torch.as_tensor(local.indices, dtype=torch.int64))
-            self.register_buffer("local_joints", torch.as_tensor(local.baseline_joints, dtype=torch.int64))
+            indices, shift, scale = local.indices, mean, std
+            if shape.baseline_input:
+                # The baseline joins the window, each unit reading its joint's four values
+                # after its own channels; standardised by a shift of 0 and a scale of 1.
+                quaternion = shape.inputs + 4 * local.baseline_joints[:, None] + np.arange(4)
+                indices = np.concatenate([indices, quaternion], axis=1)
+                shift = np.concatenate([mean, np.zeros(shape.baseline_len)])
+                scale = np.concatenate([std, np.ones(shape.baseline_len)])
+            self.register_buffer("local", torch.as_tensor(indices, dtype=torch.int64))
+            self.register_buffer("local_shift", torch.as_tensor(shift, dtype=torch.float32))
+            self.register_buffer("local_scale", torch.as_tensor(scale, dtype=torch.float32))
             self.register_buffer("unit_code", torch.eye(shape.local_units))
-            size = shape.local_inputs + (4 if shape.baseline_input else 0) + shape.local_units
+            size = self.local.shape[1] + shape.local_units
         if shape.architecture in ("mlp", "local"):
             stack: list[nn.Module] = []
             for _ in range(shape.layers):
@@ -306,14 +315,15 @@ class Network(nn.Module):
         ``[batch, joints]``."""
         # Laid out for the exported graph: one Gather with a flat index, and the trunk as
         # plain 2-D products over (batch × units) rows, which tract runs on its matrix
-        # kernels (a 2-D-indexed GatherND and batched 3-D products ran ~5× slower).
+        # kernels (a 2-D-indexed GatherND and batched 3-D products ran ~5× slower). The
+        # baseline is gathered with the window (one first product over a unit's inputs:
+        # tract splits a product over a concatenation of two gathers into two).
         units, own = self.local.shape
-        x = (features - self.mean) / self.std
-        parts = [torch.index_select(x, 1, self.local.flatten()).reshape(-1, units, own)]
-        if self.shape.baseline_input:
-            parts.append(torch.index_select(baseline.reshape(-1, self.shape.joints, 4), 1, self.local_joints))
-        parts.append(self.unit_code.expand(x.shape[0], -1, -1))
-        rows = torch.cat(parts, dim=-1).reshape(-1, self.trunk[0].in_features)
+        x = torch.cat([features, baseline], dim=-1) if self.shape.baseline_input else features
+        x = (x - self.local_shift) / self.local_scale
+        rows = torch.index_select(x, 1, self.local.flatten()).reshape(-1, units, own)
+        rows = torch.cat([rows, self.unit_code.expand(x.shape[0], -1, -1)], dim=-1)
+        rows = rows.reshape(-1, self.trunk[0].in_features)
         main, gate = self._heads(self.trunk(rows))
         main = main.reshape(-1, units * main.shape[-1])
         return main, (None if gate is None else gate.reshape(-1, units))

@@ -119,9 +119,9 @@ impl EvalOp for PreparedGather {
                 out[at * inner..(at + len) * inner].copy_from_slice(run);
                 at += len;
             }
-            // Standardised after the copy, in one pass over the whole block: per run, the
-            // runs' short lengths (22 values on average in the shipped models) left most values to a scalar
-            // tail. Fused only where `inner == 1` (`fuse_standardisation`).
+            // Standardised after the copy, in one pass over the whole block: run by run,
+            // their short lengths (22 values on average in the shipped models) left most
+            // values to a scalar tail. Fused only where `inner == 1` (`fuse_standardisation`).
             if let Some(standardise) = &self.standardise {
                 standardise_in_place(out, &standardise.shift, &standardise.scale);
             }
