@@ -26,6 +26,7 @@ from onnx import numpy_helper
 
 from . import export
 from .model import LocalLayout, Network, NetworkShape
+from .spec import FeatureSpec
 
 # onnxruntime on the two layouts: the products sum in another order, nothing else changes.
 TOLERANCE = 1e-5
@@ -63,17 +64,21 @@ def rebuild(proto: onnx.ModelProto) -> tuple[Network, str]:
     window = [g for g in gathers if origin(g.input[0]) == export.INPUT_NAME]
     quaternions = [g for g in gathers if origin(g.input[0]) == export.BASELINE_NAME]
     needed = ("network.unit_code", "network.mean", "network.std", "network.head.weight")
-    if len(window) != 1 or len(quaternions) > 1 or not all(name in values for name in needed):
+    baseline_input = export.BASELINE_NAME in inputs
+    if (
+        len(window) != 1
+        or len(quaternions) != int(baseline_input)
+        or not all(name in values for name in needed)
+    ):
         raise ValueError("not laid out as the exporter wrote local networks")
     units = values["network.unit_code"].shape[0]
     indices = values[window[0].input[1]].reshape(units, -1)
-    baseline_input = export.BASELINE_NAME in inputs
     joints_read = values[quaternions[0].input[1]] if quaternions else np.zeros(units, np.int64)
     kind = metadata[export.KEY_OUTPUT_KIND]
     gated = "network.gate.weight" in values
     form = "gated" if gated else ("residual" if kind == export.RESIDUAL_KIND else "absolute")
     output = "hybrid" if kind == export.OUTPUT_KIND["hybrid"] else "e2e"
-    joints = inputs[export.BASELINE_NAME] // 4 if baseline_input else units
+    joints = len(FeatureSpec.from_json(metadata[export.KEY_SPEC_JSON]).document["joints"])
     shape = NetworkShape(
         architecture="local",
         inputs=inputs[export.INPUT_NAME],

@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import onnx
 import onnxruntime
@@ -5,6 +7,7 @@ import pytest
 import torch
 
 from training import export, model, relayout
+from training.spec import SPEC_VERSION
 
 from .conftest import REPO
 
@@ -60,7 +63,12 @@ def feeds(net) -> dict[str, np.ndarray]:
     return inputs
 
 
+SPEC = {  # what the relayout reads of a spec: its joints
+    "version": SPEC_VERSION, "channels": [f"c{i}" for i in range(INPUTS)], "segments": [],
+    "joints": ["j0", "j1", "j2"], "outputs": {}, "window": 1, "skeleton": "test", "orientation": "none",
+}
 METADATA = {
+    export.KEY_SPEC_JSON: json.dumps(SPEC),
     export.KEY_ARCHITECTURE: "local 2x16",
     "mocap.io.gate_floor": "0.25,0,1",
     "mocap.training.command": "python -m training.train --x",

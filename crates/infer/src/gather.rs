@@ -1,6 +1,6 @@
 //! A faster plan for the exported networks' feature selection. The local networks pick
-//! each joint's inputs from the window with one `Gather` over constant indices (2520 of
-//! them for the shipped models). tract's `Gather` converts its index tensor to offsets on
+//! each joint's inputs from the window with one `Gather` over constant indices (2568 of
+//! them for the shipped end-to-end model). tract's `Gather` converts its index tensor to offsets on
 //! every run (through an ndarray iterator into a growing small vector), which took a fifth
 //! of a shipped end-to-end call; the copy itself is cheap. [`prepare`] swaps each such
 //! node of an optimised plan for [`PreparedGather`], which resolved the same offsets once
@@ -12,7 +12,7 @@
 //! ndarray's generic path (together a twentieth of a hybrid replay). Where a prepared
 //! gather reads that window, it takes over both steps ([`fuse_standardisation`]): the same
 //! subtraction and product in `f32` for each value it copies, so again the same bits. It
-//! copies runs of consecutive offsets as slices, each run standardised in one loop.
+//! copies runs of consecutive offsets as slices, then standardises the block in one loop.
 //! Where nothing gathers (the fully connected networks read the whole window), a
 //! [`PreparedStandardisation`] does both steps in one vectorised pass, again to the bit:
 //! tract's single-frame chain made a call per value, a fifth of a paper-sized MLP's call.
@@ -36,7 +36,7 @@ pub(crate) struct PreparedGather {
     /// The data's length along `axis` the offsets were resolved for.
     axis_len: usize,
     /// The offsets, in order, as runs of consecutive ones, `(first, length)` (the local
-    /// networks' 2520 values are 112 runs: a slice copy each, not a lookup per value).
+    /// networks' 2568 values are 124 runs: a slice copy each, not a lookup per value).
     runs: Arc<Vec<(usize, usize)>>,
     /// The standardisation taken over from the steps before it, if any.
     standardise: Option<Arc<Standardisation>>,
@@ -120,7 +120,7 @@ impl EvalOp for PreparedGather {
                 at += len;
             }
             // Standardised after the copy, in one pass over the whole block: run by run,
-            // their short lengths (22 values on average in the shipped models) left most
+            // their short lengths (21 values on average in the shipped models) left most
             // values to a scalar tail. Fused only where `inner == 1` (`fuse_standardisation`).
             if let Some(standardise) = &self.standardise {
                 standardise_in_place(out, &standardise.shift, &standardise.scale);
