@@ -9,7 +9,8 @@ two gathers into two); the arithmetic is the same, so a network need not be retr
 get it. The weights, standardisation, unit codes and gather indices are read
 from the file, the network rebuilt and exported again, and every metadata entry (gate
 floors included) is copied over in order. The new file is refused unless onnxruntime
-answers it as it answers the old one, on windows drawn around the training statistics.
+answers it as it answers the old one, within ``TOLERANCE``, on 64 windows drawn around the
+training statistics with random unit baseline rotations (the shipped files: to the bit).
 """
 
 from __future__ import annotations
