@@ -95,13 +95,11 @@ def rebuild(proto: onnx.ModelProto) -> tuple[Network, str]:
     layout = LocalLayout(indices=indices.astype(np.int64), baseline_joints=joints_read.astype(np.int64))
     network = Network(shape, values["network.mean"], values["network.std"], local=layout)
     state = network.state_dict()
-    for name in state:
-        key = f"network.{name}"
-        if key in values and name.split(".")[0] in ("trunk", "head", "gate"):
-            state[name] = torch.as_tensor(values[key])
-    missing = [n for n in state if n.split(".")[0] in ("trunk", "head", "gate") and f"network.{n}" not in values]
+    weights = [name for name in state if name.split(".")[0] in ("trunk", "head", "gate")]
+    missing = [name for name in weights if f"network.{name}" not in values]
     if missing:
         raise ValueError(f"the file lacks the weights {missing}")
+    state.update({name: torch.as_tensor(values[f"network.{name}"]) for name in weights})
     network.load_state_dict(state)
     return network, output
 

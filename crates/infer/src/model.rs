@@ -859,15 +859,10 @@ mod tests {
             let batches: &[usize] = if io.state_len == 0 { &[1, 5] } else { &[1] };
             for (which, &batch) in batches.iter().enumerate() {
                 let name = format!("{name}, {batch} frames per run");
-                let fused = prepared_gather_runs_as_tract(&bytes, &spec, io, kind, batch, &name);
-                prepared_somewhere += usize::from(fused.is_some());
-                standardised[which] += usize::from(fused == Some(true));
-                let plan = OnnxModel::plan(&bytes, &spec, kind, batch, true).unwrap();
-                let nodes = plan.state.model().nodes();
-                if nodes
-                    .iter()
-                    .any(|n| n.op_is::<gather::PreparedStandardisation>())
-                {
+                let steps = prepared_gather_runs_as_tract(&bytes, &spec, io, kind, batch, &name);
+                prepared_somewhere += usize::from(steps.is_some());
+                standardised[which] += usize::from(steps.is_some_and(|s| s.fused));
+                if steps.is_some_and(|s| s.whole_window) {
                     whole_window.push(name);
                 }
             }
@@ -888,9 +883,18 @@ mod tests {
         assert!(paper(1) >= 4 && paper(5) >= 4, "{whole_window:?}");
     }
 
+    /// What a prepared plan holds beside tract's own.
+    #[derive(Clone, Copy)]
+    struct PreparedSteps {
+        /// The window's standardisation runs in one pass (in a gather or on its own), and
+        /// the plan lost its elementwise steps.
+        fused: bool,
+        /// It runs on its own, as a [`gather::PreparedStandardisation`].
+        whole_window: bool,
+    }
+
     /// Runs `bytes` planned for `batch` frames with tract's gathers and with prepared ones
-    /// and asserts the same bits; whether a gather was prepared, and if so whether it
-    /// took the standardisation over (and the plan lost its elementwise steps).
+    /// and asserts the same bits; what the prepared plan holds, if any prepared step.
     fn prepared_gather_runs_as_tract(
         bytes: &[u8],
         spec: &FeatureSpec,
@@ -898,7 +902,7 @@ mod tests {
         kind: OutputKind,
         batch: usize,
         name: &str,
-    ) -> Option<bool> {
+    ) -> Option<PreparedSteps> {
         let joints = spec.skeleton().joints().len();
         let mut stock = OnnxModel::plan(bytes, spec, kind, batch, false).unwrap();
         let mut prepared = OnnxModel::plan(bytes, spec, kind, batch, true).unwrap();
@@ -943,7 +947,14 @@ mod tests {
             assert_eq!(bits(found.values), values, "{name}, call {call}");
             assert_eq!(found.gate.map(bits), gate, "{name}, gate of call {call}");
         }
-        has(&prepared).then_some(fused)
+        let nodes = prepared.state.model().nodes();
+        let whole_window = nodes
+            .iter()
+            .any(|node| node.op_is::<gather::PreparedStandardisation>());
+        has(&prepared).then_some(PreparedSteps {
+            fused,
+            whole_window,
+        })
     }
 
     #[test]
