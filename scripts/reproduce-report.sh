@@ -68,6 +68,15 @@ variant e2e e2e_local_gated_long --form gated --architecture local --baseline-in
     --epochs 28 --patience 4
 variant hybrid hybrid_mlp
 variant hybrid hybrid_local --architecture local --baseline-input
+# The two local networks again, trained so that every (garment, motion source) group counts
+# the same in the loss and stopped on the validation ratio the shipping rule uses (each
+# group's MAE over the rotation chain's, averaged): the procedural patterns and daily
+# activities hold 72 % of the training frames and 90 % of the validation frames, so the
+# plain loss and the plain validation MAE favour the motion the held-out categories are not.
+variant e2e e2e_local_gated_balanced --form gated --architecture local --baseline-input \
+    --balance sources --validation-score source_ratio
+variant hybrid hybrid_local_balanced --architecture local --baseline-input \
+    --balance sources --validation-score source_ratio
 # Gate floors, per joint, chosen on the validation trials only (mocap_lab::gate_floor: a
 # joint keeps the network only where it is at or below the rotation chain on every garment
 # the file serves and every motion source; a model without a gate: per joint the network or
@@ -84,7 +93,7 @@ floors() { # MODEL OUT PRESET...: the sweep into $WORK/floors/<OUT's name>.{md,j
     tail -1 "$report.md"
 }
 for name in e2e_absolute e2e_residual e2e_gated e2e_gated_gru e2e_local_gated e2e_local_gated_long \
-    hybrid_mlp hybrid_local; do
+    e2e_local_gated_balanced hybrid_mlp hybrid_local hybrid_local_balanced; do
     # Floors chosen since the model was trained (its card) are kept, as trained models are.
     if [ "$WORK/floors/$name.json" -nt "$COMPARE/$name.md" ]; then continue; fi
     floors "$COMPARE/$name.onnx" "$COMPARE/$name.onnx" loose tight extreme
@@ -104,7 +113,8 @@ def key(path):
     choice = json.loads(path.read_text())
     trained = next(r["scores"] for r in choice["rows"] if r["floor"] == 0)
     return ratio(choice["chosen"], choice["sets"]), ratio(trained, choice["sets"])
-names = ("absolute", "residual", "gated", "gated_gru", "local_gated", "local_gated_long", "mlp", "local")
+names = ("absolute", "residual", "gated", "gated_gru", "local_gated", "local_gated_long", "local_gated_balanced",
+         "mlp", "local", "local_balanced")
 paths = [folder / f"{kind}_{n}.json" for n in names]
 scores = {p.stem: key(p) for p in paths if p.exists()}
 for name, (floored, trained) in sorted(scores.items(), key=lambda item: item[1]):

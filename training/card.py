@@ -46,6 +46,13 @@ def _meaning(kind: str, form: str) -> str:
     )
 
 
+def _stopping(config: dict) -> str:
+    if config.get("validation_score") == "source_ratio":
+        return ("the validation score: the mean over (garment preset, motion source) groups of "
+                "the group's MAE over the rotation chain's (no displacement, for a hybrid)")
+    return "validation MAE"
+
+
 def _network(config: dict) -> str:
     if config.get("architecture", "mlp") == "local":
         return (
@@ -143,7 +150,12 @@ def write_model_card(path: str | Path, *, name: str, summary: dict) -> Path:
         + (f"; initial gate logit {config['gate_bias']}" if form == "gated" else "")
         + (f"; AdamW weight decay {config['weight_decay']}" if config.get("weight_decay") else "")
         + (f"; input noise {config['input_noise']} channel std" if config.get("input_noise") else ""),
-        f"- early stopping on validation MAE, patience {config['patience']}: best epoch "
+        *(
+            ["- loss weighted so that every (garment preset, motion source) group of the training "
+             "split counts the same, whatever its frames"]
+            if config.get("balance") == "sources" else []
+        ),
+        f"- early stopping on {_stopping(config)}, patience {config['patience']}: best epoch "
         f"{summary['best_epoch']} of {summary['epochs_run']} run"
         + (" (interrupted by the user)" if summary["interrupted"] else ""),
         f"- seed {config['seed']}",

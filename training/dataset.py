@@ -153,8 +153,7 @@ class Dataset:
         mirrored and time-warped (a warp other than 1); sorted by preset and source."""
         rows: dict[tuple[str, str], dict] = {}
         for trial in self.trials(split):
-            metadata = trial.get("metadata") or {}
-            key = (str(trial.get("preset", "?")), str(metadata.get("source") or trial.get("motion", "?")))
+            key = trial_group(trial)
             row = rows.setdefault(
                 key, {"preset": key[0], "source": key[1], "trials": 0, "frames": 0, "mirrored": 0, "warped": 0}
             )
@@ -203,6 +202,14 @@ class Dataset:
         return tensors
 
 
+def trial_group(trial: dict) -> tuple[str, str]:
+    """A trial's (garment preset, motion source): its recorded ``source``, else its motion.
+    The groups the motion pool is counted in, and the ones ``--balance sources`` weighs
+    equally."""
+    metadata = trial.get("metadata") or {}
+    return str(trial.get("preset", "?")), str(metadata.get("source") or trial.get("motion", "?"))
+
+
 def _warp(value) -> float:
     """A trial's recorded time warp (a string in the manifest; absent or empty: none)."""
     try:
@@ -234,6 +241,7 @@ class WindowedSplit:
     valid: np.ndarray | None = None  # [F] bool: a target
     frame_trials: np.ndarray | None = None  # [F] index into `trial_ids` of each frame
     categories: list[str] = field(default_factory=list)  # per trial
+    groups: list[tuple[str, str]] = field(default_factory=list)  # per trial: (preset, source)
     kind: str = ""  # the targets: displacement (hybrid) or joints (e2e)
     channels: list[str] = field(default_factory=list)  # the selected channels' names
     joint_names: list[str] = field(default_factory=list)  # the skeleton's joints, in order
@@ -260,6 +268,34 @@ class WindowedSplit:
         windows = self.frame_windows[frames]
         return self.frames[windows].reshape(*frames.shape, -1)
 
+    def frame_weights(self) -> np.ndarray:
+        """``[F]`` float32 weights under which every (preset, source) group of the split
+        weighs the same in a mean over its samples, whatever its frames: a sample's weight is
+        the samples per group on average over its own group's samples (1 everywhere when
+        the groups are equal)."""
+        weights = np.zeros(len(self.frames), np.float32)
+        if len(self) == 0:
+            return weights
+        names = sorted(set(self.groups))
+        group_of_trial = np.array([names.index(g) for g in self.groups], np.int64)
+        sample_groups = group_of_trial[self.sample_trials]
+        counts = np.bincount(sample_groups, minlength=len(names))
+        present = counts > 0
+        share = len(self) / present.sum()
+        per_group = np.where(present, share / np.maximum(counts, 1), 0.0)
+        weights[self.sample_frames] = per_group[sample_groups]
+        return weights
+
+    def group_samples(self) -> dict[tuple[str, str], np.ndarray]:
+        """The sample rows of each (preset, source) group, in sorted group order."""
+        out = {}
+        for group in sorted(set(self.groups)):
+            trials = np.flatnonzero([g == group for g in self.groups])
+            rows = np.flatnonzero(np.isin(self.sample_trials, trials))
+            if len(rows):
+                out[group] = rows
+        return out
+
     def runs(self) -> list[tuple[int, int]]:
         """Maximal [start, end) stretches of usable frames within one trial."""
         usable, trial = self.usable, self.frame_trials
@@ -284,7 +320,7 @@ def load_split(
     channels = spec.channel_indices_in(dataset.spec)
     targets = spec.output_indices_in(dataset.spec, kind)
     parts: dict[str, list] = {k: [] for k in ("frames", "labels", "baseline", "windows", "usable", "valid", "owner")}
-    ids, categories = [], []
+    ids, categories, groups = [], [], []
     offset = 0
     for number, trial in enumerate(dataset.trials(split, category)):
         tensors = dataset.load_trial(trial)
@@ -301,6 +337,7 @@ def load_split(
         parts["owner"].append(np.full(count, number))
         ids.append(trial["trial_id"])
         categories.append(trial["category"])
+        groups.append(trial_group(trial))
         offset += count
     width, outputs = len(channels), len(targets)
     joints = len(spec.document["joints"])
@@ -340,6 +377,7 @@ def load_split(
         usable=usable,
         valid=valid,
         categories=categories,
+        groups=groups,
         frame_trials=owner,
         kind=kind,
         channels=list(spec.channels),

@@ -33,9 +33,22 @@ from .model import (
     NetworkShape,
     angle_metrics,
     answer,
+    baseline_euler,
     local_layout,
     per_sample_loss,
 )
+
+
+# How training weighs its samples: as they come, or so that every (garment preset, motion
+# source) group of the training split counts the same whatever its frames (the procedural
+# patterns and daily activities hold most frames; arbitrary motion and real CMU clips are
+# the motion the held-out categories look like).
+BALANCES = ("none", "sources")
+# What early stopping minimises on the validation split: the MAE over every sample (most of
+# them procedural), or the mean over its (preset, source) groups of each group's MAE over
+# the reference's on the same samples (the rotation chain for joint angles, no displacement
+# for the hybrid): the ratio the shipped form and its gate floors are chosen by.
+VALIDATION_SCORES = ("mae", "source_ratio")
 
 
 @dataclass
@@ -58,6 +71,8 @@ class FitConfig:
     baseline_input: bool = False  # the network reads the baseline's joint rotations
     sequence_length: int = 64  # GRU: frames per truncated-BPTT chunk
     gate_bias: float = 0.0  # initial gate logit (σ(0) = 0.5)
+    balance: str = "none"  # none | sources: every (preset, source) group weighs the same in the loss
+    validation_score: str = "mae"  # mae | source_ratio: what early stopping minimises
 
     def __post_init__(self):
         for name in ("layers", "width", "epochs", "patience", "batch_size", "sequence_length"):
@@ -70,16 +85,22 @@ class FitConfig:
                 raise ValueError(f"{name} must be zero or positive, got {getattr(self, name)}")
         if not math.isfinite(self.gate_bias):
             raise ValueError(f"gate_bias must be finite, got {self.gate_bias}")
-        for name, allowed in (("architecture", ARCHITECTURES), ("form", FORMS), ("loss", LOSSES)):
+        for name, allowed in (
+            ("architecture", ARCHITECTURES),
+            ("form", FORMS),
+            ("loss", LOSSES),
+            ("balance", BALANCES),
+            ("validation_score", VALIDATION_SCORES),
+        ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
 
 
 @dataclass
 class FitResult:
-    model: Network  # the best model, by validation MAE
+    model: Network  # the best model, by the validation score
     best_epoch: int  # 1-based
-    best_val_mae_rad: float
+    best_val_mae_rad: float  # the best epoch's validation MAE
     epochs_run: int
     stopped_early: bool
     interrupted: bool
@@ -190,9 +211,45 @@ def evaluate(model: Network, split: WindowedSplit) -> dict[str, float]:
     return angle_metrics(final_answer(model, split), split.outputs())
 
 
-def _val_mae(model: Network, split: WindowedSplit) -> float:
-    predicted, target = final_answer(model, split), split.outputs()
-    return float(np.abs(np.arctan2(np.sin(predicted - target), np.cos(predicted - target))).mean())
+def _abs_error(predicted: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Wrapped absolute error per sample, averaged over the output angles (rad)."""
+    return np.abs(np.arctan2(np.sin(predicted - target), np.cos(predicted - target))).mean(-1)
+
+
+def reference_answer(split: WindowedSplit) -> np.ndarray:
+    """What a learned answer is measured against: the rotation chain's joint angles for an
+    end-to-end network (the split's baseline), no displacement at all for the hybrid."""
+    if split.kind == "displacement":
+        return np.zeros_like(split.outputs())
+    return baseline_euler(split.baselines())
+
+
+class ValidationScore:
+    """The early-stopping score of a model on the validation split (lower is better), with
+    what it needs of the split computed once: the MAE, or the mean over (preset, source)
+    groups of the group's MAE over the reference's (see ``VALIDATION_SCORES``)."""
+
+    def __init__(self, split: WindowedSplit, rule: str):
+        if rule not in VALIDATION_SCORES:
+            raise ValueError(f"validation score must be one of {VALIDATION_SCORES}, got {rule!r}")
+        self.split, self.rule = split, rule
+        if rule == "source_ratio":
+            if split.kind != "displacement" and split.baseline is None:
+                raise ValueError("the source_ratio score needs the baseline tensor (dataset format version 2)")
+            reference = _abs_error(reference_answer(split), split.outputs())
+            samples = split.group_samples()
+            self.groups = [(rows, float(reference[rows].mean())) for rows in samples.values()]
+            flat = [group for group, (_, mae) in zip(samples, self.groups) if not mae > 0]
+            if flat:
+                raise ValueError(f"the reference answers validation group(s) {flat} exactly: no ratio to score")
+
+    def __call__(self, model: Network) -> tuple[float, float]:
+        """(score, MAE in rad) of ``model``."""
+        error = _abs_error(final_answer(model, self.split), self.split.outputs())
+        mae = float(error.mean())
+        if self.rule == "mae":
+            return mae, mae
+        return float(np.mean([error[rows].mean() / reference for rows, reference in self.groups])), mae
 
 
 def fit(train: WindowedSplit, val: WindowedSplit, config: FitConfig, on_epoch=None) -> FitResult:
@@ -211,8 +268,11 @@ def fit(train: WindowedSplit, val: WindowedSplit, config: FitConfig, on_epoch=No
     noise_std = model.std * config.input_noise
     noise = torch.Generator().manual_seed(config.seed)
     epoch_fn = _gru_epoch if config.architecture == "gru" else _mlp_epoch
+    score = ValidationScore(val, config.validation_score)
+    # Per training frame, its weight in the loss (all ones unless balanced).
+    weights = train.frame_weights() if config.balance == "sources" else np.ones(len(train.frames), np.float32)
 
-    best = (math.inf, 0, copy.deepcopy(model.state_dict()))
+    best = (math.inf, 0, copy.deepcopy(model.state_dict()), math.inf)
     history: list[dict] = []
     stale = 0
     interrupted = stopped_early = False
@@ -220,20 +280,21 @@ def fit(train: WindowedSplit, val: WindowedSplit, config: FitConfig, on_epoch=No
     try:
         for epoch in range(1, config.epochs + 1):
             model.train()
-            train_loss = epoch_fn(model, optimiser, train, config, rng, noise, noise_std, epoch)
-            val_mae = _val_mae(model, val)
-            record = {"epoch": epoch, "train_loss": train_loss, "val_mae_rad": val_mae}
+            train_loss = epoch_fn(model, optimiser, train, weights, config, rng, noise, noise_std, epoch)
+            val_score, val_mae = score(model)
+            record = {"epoch": epoch, "train_loss": train_loss, "val_mae_rad": val_mae, "val_score": val_score}
             history.append(record)
-            improved = val_mae < best[0] - config.min_delta
+            improved = val_score < best[0] - config.min_delta
             if improved:
-                best = (val_mae, epoch, copy.deepcopy(model.state_dict()))
+                best = (val_score, epoch, copy.deepcopy(model.state_dict()), val_mae)
                 stale = 0
             else:
                 stale += 1
             if config.progress:
                 mark = " (best)" if improved else ""
+                ratio = f", val source ratio {val_score:.4f}" if config.validation_score == "source_ratio" else ""
                 print(
-                    f"epoch {epoch:3d}: train loss {train_loss:.4f}, val MAE {val_mae:.4f} rad{mark}",
+                    f"epoch {epoch:3d}: train loss {train_loss:.4f}, val MAE {val_mae:.4f} rad{ratio}{mark}",
                     flush=True,
                 )
             if on_epoch is not None:
@@ -258,7 +319,7 @@ def fit(train: WindowedSplit, val: WindowedSplit, config: FitConfig, on_epoch=No
     return FitResult(
         model=model,
         best_epoch=best[1],
-        best_val_mae_rad=best[0],
+        best_val_mae_rad=best[3],
         epochs_run=len(history),
         stopped_early=stopped_early,
         interrupted=interrupted,
@@ -277,7 +338,7 @@ def _loss(model, main, gate, baseline, target, config):
     )
 
 
-def _mlp_epoch(model, optimiser, train, config, rng, noise, noise_std, epoch) -> float:
+def _mlp_epoch(model, optimiser, train, weights, config, rng, noise, noise_std, epoch) -> float:
     order = rng.permutation(len(train))
     needs_baseline = _needs_baseline(model)
     bar = _bar(range(0, len(order), config.batch_size), config, epoch)
@@ -289,7 +350,8 @@ def _mlp_epoch(model, optimiser, train, config, rng, noise, noise_std, epoch) ->
             x = x + torch.randn(x.shape, generator=noise) * noise_std
         b = torch.from_numpy(train.baselines(rows)) if needs_baseline else None
         main, gate = model(x, b)
-        loss = _loss(model, main, gate, b, torch.from_numpy(train.outputs(rows)), config).mean()
+        weight = torch.from_numpy(weights[train.sample_frames[rows]])
+        loss = (_loss(model, main, gate, b, torch.from_numpy(train.outputs(rows)), config) * weight).mean()
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
@@ -318,9 +380,9 @@ def lanes_of(runs: list[tuple[int, int]], lanes: int, rng: np.random.Generator):
     return index, starts, real
 
 
-def _gru_epoch(model, optimiser, train, config, rng, noise, noise_std, epoch) -> float:
+def _gru_epoch(model, optimiser, train, weights, config, rng, noise, noise_std, epoch) -> float:
     index, starts, real = lanes_of(train.runs(), config.batch_size, rng)
-    weight_all = real & train.valid[index]
+    weight_all = (real & train.valid[index]) * weights[index]
     needs_baseline = _needs_baseline(model)
     state = None
     total, seen = 0.0, 0

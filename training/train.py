@@ -23,7 +23,7 @@ from pathlib import Path
 from .card import write_model_card
 from .dataset import Dataset, DatasetError, load_split
 from .export import OUTPUT_KIND, export_onnx, output_kind
-from .fit import FitConfig, FitResult, evaluate, fit
+from .fit import BALANCES, VALIDATION_SCORES, FitConfig, FitResult, evaluate, fit
 from .model import ARCHITECTURES, FORMS, LOSSES, angle_metrics, baseline_euler
 from .spec import SpecError, select
 
@@ -107,6 +107,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--baseline-input", action="store_true", help="the network also reads the baseline's joint rotations")
     parser.add_argument("--sequence-length", type=int, default=64, help="gru: frames per truncated-BPTT chunk (default 64)")
     parser.add_argument("--gate-bias", type=float, default=0.0, help="gated: initial gate logit (default 0, σ = 0.5)")
+    parser.add_argument("--balance", choices=BALANCES, default="none", help="sources: every (garment preset, motion source) group of the training split weighs the same in the loss, whatever its frames (default none)")
+    parser.add_argument("--validation-score", choices=VALIDATION_SCORES, default="mae", help="what early stopping minimises: the validation MAE, or the mean over its (preset, source) groups of the group's MAE over the rotation chain's (no displacement for the hybrid); default mae")
     return parser.parse_args(argv)
 
 
@@ -135,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
             baseline_input=args.baseline_input,
             sequence_length=args.sequence_length,
             gate_bias=args.gate_bias,
+            balance=args.balance,
+            validation_score=args.validation_score,
         )
         result, summary = train_network(
             args.data,
