@@ -5,7 +5,7 @@
 #   ./scripts/reproduce-report.sh [WORK_DIR]      # WORK_DIR default: bench-data/ (~9 GB)
 #
 # About 3 h on 2 cores (simulation ~2 min per benchmark of 690 trials, ~2 min to export
-# the training set, 10-30 min per form of seven, two at a time if you run them by hand,
+# the training set, 10-30 min per form of nine, two at a time if you run them by hand,
 # gate floors ~40 min, the report ~3 min). Finished trials and models are kept, so an
 # interrupted run picks up where it stopped; delete a model to retrain it. Seeds are fixed: the same commands
 # give the same benchmarks, datasets and split; training is seeded (seed 0) and
@@ -62,10 +62,8 @@ variant e2e e2e_residual --form residual
 variant e2e e2e_gated --form gated
 variant e2e e2e_gated_gru --form gated --architecture gru --window 1 --layers 2
 variant e2e e2e_local_gated --form gated --architecture local --baseline-input
-# The same local network with a longer budget (its validation MAE was still falling at epoch
-# 12): early stopping on validation, patience 4, picks the epoch (later flags win).
-variant e2e e2e_local_gated_long --form gated --architecture local --baseline-input \
-    --epochs 28 --patience 4
+# (A 28-epoch, patience-4 budget of the local network was dropped: on this training set it
+# stopped at the 12-epoch run's best epoch, so the two were one network, scored twice.)
 variant hybrid hybrid_mlp
 variant hybrid hybrid_local --architecture local --baseline-input
 # The two local networks again, trained so that every (garment, motion source) group counts
@@ -92,8 +90,8 @@ floors() { # MODEL OUT PRESET...: the sweep into $WORK/floors/<OUT's name>.{md,j
         > "$report.md"
     tail -1 "$report.md"
 }
-for name in e2e_absolute e2e_residual e2e_gated e2e_gated_gru e2e_local_gated e2e_local_gated_long \
-    e2e_local_gated_balanced hybrid_mlp hybrid_local hybrid_local_balanced; do
+for name in e2e_absolute e2e_residual e2e_gated e2e_gated_gru e2e_local_gated e2e_local_gated_balanced \
+    hybrid_mlp hybrid_local hybrid_local_balanced; do
     # Floors chosen since the model was trained (its card) are kept, as trained models are.
     if [ "$WORK/floors/$name.json" -nt "$COMPARE/$name.md" ]; then continue; fi
     floors "$COMPARE/$name.onnx" "$COMPARE/$name.onnx" loose tight extreme
@@ -113,8 +111,8 @@ def key(path):
     choice = json.loads(path.read_text())
     trained = next(r["scores"] for r in choice["rows"] if r["floor"] == 0)
     return ratio(choice["chosen"], choice["sets"]), ratio(trained, choice["sets"])
-names = ("absolute", "residual", "gated", "gated_gru", "local_gated", "local_gated_long", "local_gated_balanced",
-         "mlp", "local", "local_balanced")
+names = ("absolute", "residual", "gated", "gated_gru", "local_gated", "local_gated_balanced", "mlp", "local",
+         "local_balanced")
 paths = [folder / f"{kind}_{n}.json" for n in names]
 scores = {p.stem: key(p) for p in paths if p.exists()}
 for name, (floored, trained) in sorted(scores.items(), key=lambda item: item[1]):
