@@ -46,10 +46,11 @@ def _meaning(kind: str, form: str) -> str:
     )
 
 
-def _stopping(config: dict) -> str:
+def _stopping(config: dict, kind: str) -> str:
     if config.get("validation_score") == "source_ratio":
+        reference = "that of no displacement" if kind == "displacement" else "the rotation chain's"
         return ("the validation score: the mean over (garment preset, motion source) groups of "
-                "the group's MAE over the rotation chain's (no displacement, for a hybrid)")
+                f"the group's MAE over {reference}")
     return "validation MAE"
 
 
@@ -155,7 +156,7 @@ def write_model_card(path: str | Path, *, name: str, summary: dict) -> Path:
              "split counts the same, whatever its frames"]
             if config.get("balance") == "sources" else []
         ),
-        f"- early stopping on {_stopping(config)}, patience {config['patience']}: best epoch "
+        f"- early stopping on {_stopping(config, kind)}, patience {config['patience']}: best epoch "
         f"{summary['best_epoch']} of {summary['epochs_run']} run"
         + (" (interrupted by the user)" if summary["interrupted"] else ""),
         f"- seed {config['seed']}",

@@ -117,6 +117,7 @@ def test_the_flags_reach_the_model_card(root, tmp_path, capsys):
     card = out.with_suffix(".md").read_text()
     assert "group of the training split counts the same" in card
     assert "early stopping on the validation score: the mean over (garment preset, motion source)" in card
+    assert "MAE over the rotation chain's, patience" in card
     with pytest.raises(SystemExit) as refused:
         train_main(["--data", str(root), "--output", "e2e", "--out", str(out), "--balance", "frames"])
     assert refused.value.code == 2
