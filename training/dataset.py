@@ -270,9 +270,10 @@ class WindowedSplit:
 
     def frame_weights(self) -> np.ndarray:
         """``[F]`` float32 weights under which every (preset, source) group of the split
-        weighs the same in a mean over its samples, whatever its frames: a sample's weight is
-        the samples per group on average over its own group's samples (1 everywhere when
-        the groups are equal)."""
+        weighs the same in a mean over its samples, whatever its frames: a sample of a group
+        of n samples weighs (samples / groups) / n, so each group's weights add up to
+        samples / groups and their mean is 1 (1 everywhere when the groups are equal); a
+        frame that is no sample weighs 0."""
         weights = np.zeros(len(self.frames), np.float32)
         if len(self) == 0:
             return weights
