@@ -67,8 +67,9 @@ variant e2e e2e_local_gated --form gated --architecture local --baseline-input
 variant hybrid hybrid_mlp
 variant hybrid hybrid_local --architecture local --baseline-input
 # The two local networks again, trained so that every (garment, motion source) group counts
-# the same in the loss and stopped on the validation ratio the shipping rule uses (each
-# group's MAE over the rotation chain's, averaged): the procedural patterns and daily
+# the same in the loss and stopped on a per-group validation ratio like the shipping rule's
+# (each group's MAE over the rotation chain's, averaged; for the hybrid, its displacement
+# error over that of no displacement): the procedural patterns and daily
 # activities hold 72 % of the training frames and 90 % of the validation frames, so the
 # plain loss and the plain validation MAE favour the motion the held-out categories are not.
 variant e2e e2e_local_gated_balanced --form gated --architecture local --baseline-input \

@@ -47,7 +47,8 @@ BALANCES = ("none", "sources")
 # What early stopping minimises on the validation split: the MAE over every sample (most of
 # them procedural), or the mean over its (preset, source) groups of each group's MAE over
 # the reference's on the same samples (the rotation chain for joint angles, no displacement
-# for the hybrid): the ratio the shipped form and its gate floors are chosen by.
+# for the hybrid): for an end-to-end network, the MAE counterpart of the joint-angle RMSE
+# ratio the shipped form and its gate floors are chosen by (a hybrid's is of displacements).
 VALIDATION_SCORES = ("mae", "source_ratio")
 
 
