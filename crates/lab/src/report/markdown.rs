@@ -112,6 +112,7 @@ pub fn render(data: &ReportData, figures: &[Figure], img: &Path) -> String {
     let _ = writeln!(out, "\n{}", notes.render());
     out += &paper_table();
     out += &categories_section(data);
+    out += &cmu_clips_section(data);
     out += &compare_section(data);
 
     let _ = writeln!(out, "## MAE reduction against the baseline\n");
@@ -211,11 +212,8 @@ fn categories_section(data: &ReportData) -> String {
     let mut shown = std::collections::BTreeSet::new();
     for row in &data.rows {
         let Ok(b) = row.bench else { continue };
-        let learned_ran = row.cells[1..]
-            .iter()
-            .any(|(_, cell)| matches!(cell, Cell::Run(_)));
         // A row without a learned model would repeat figures of its benchmark already shown.
-        if !shown.insert(b) && !learned_ran {
+        if !shown.insert(b) && !row.learned_ran() {
             continue;
         }
         let bench = &data.benches[b];
@@ -250,6 +248,59 @@ fn categories_section(data: &ReportData) -> String {
             silent.join(", ")
         );
     }
+    out
+}
+
+/// The held-out CMU performers of every benchmark a learned estimator ran on (the first
+/// such row of each), performer by performer and clip by clip: which real motion the
+/// networks carry over to and which they do not.
+fn cmu_clips_section(data: &ReportData) -> String {
+    let mut body = String::new();
+    let mut shown = std::collections::BTreeSet::new();
+    for row in &data.rows {
+        let Ok(b) = row.bench else { continue };
+        if !row.learned_ran() || !shown.insert(b) {
+            continue;
+        }
+        let bench = &data.benches[b];
+        for performer in bench.bench.cmu_performers() {
+            let whole = (
+                format!("**{}, all clips**", performer.performer),
+                performer.indices(),
+            );
+            for (name, indices) in std::iter::once(whole).chain(performer.clips) {
+                let rmse = row.cells.clone().map(|(_, cell)| match cell {
+                    Cell::Run(run) => bench.rmse_over(run, &indices),
+                    Cell::NotRun(_) => None,
+                });
+                let ratio = match (rmse[0], rmse[2]) {
+                    (Some(base), Some(e2e)) if base > 0.0 => format!("{:.2}", e2e / base),
+                    _ => "—".into(),
+                };
+                let _ = writeln!(
+                    body,
+                    "| {} | {name} | {} | {} | {} | {} | {ratio} |",
+                    row.label(),
+                    indices.len(),
+                    deg(rmse[0]),
+                    versus_baseline(rmse[0], rmse[1]),
+                    versus_baseline(rmse[0], rmse[2]),
+                );
+            }
+        }
+    }
+    if body.is_empty() {
+        return String::new();
+    }
+    let mut out = String::from(
+        "## Held-out CMU performers, clip by clip
+
+",
+    );
+    out += "The `test_cmu` rows above, performer by performer and clip by clip (the clip is the CMU file name, `SSS_TT`: performer, take), each pooled over the trials that play it (subjects and seeds). RMSE over all joint angles; in brackets the change against the baseline on the same frames; the last column is the end-to-end RMSE over the baseline's.\n\n";
+    out += "| garment | performer · clip | trials | baseline | hybrid | end-to-end | end-to-end / baseline |\n|---|---|---|---|---|---|---|\n";
+    out += &body;
+    out.push('\n');
     out
 }
 

@@ -88,7 +88,13 @@ impl BenchResults {
 
     /// Run `run`'s RMSE over all joint angles of one category's trials, degrees.
     pub fn category_rmse(&self, run: usize, category: crate::splits::Category) -> Option<f64> {
-        self.pooled_category(run, category)
+        let indices: Vec<usize> = self.bench.category(category).map(|(i, _)| i).collect();
+        self.rmse_over(run, &indices)
+    }
+
+    /// Run `run`'s RMSE over all joint angles of the trials at `indices`, degrees.
+    pub fn rmse_over(&self, run: usize, indices: &[usize]) -> Option<f64> {
+        self.pooled_over(run, indices)
             .evaluation
             .report()
             .errors
@@ -127,6 +133,13 @@ pub struct Row {
 }
 
 impl Row {
+    /// Whether a learned estimator (hybrid or end-to-end) ran on the row.
+    pub fn learned_ran(&self) -> bool {
+        self.cells[1..]
+            .iter()
+            .any(|(_, cell)| matches!(cell, Cell::Run(_)))
+    }
+
     /// `loose · 1 IMU · IR on`.
     pub fn label(&self) -> String {
         format!(
@@ -439,15 +452,7 @@ fn speed_bins(results: &BenchResults, row: &Row, split: Split) -> Vec<SpeedBin> 
             let indices: Vec<usize> = members.iter().map(|&(_, i)| i).collect();
             let mean_hz = members.iter().map(|m| m.0).sum::<f64>() / members.len() as f64;
             let rmse_deg = row.cells.clone().map(|(_, cell)| match cell {
-                Cell::Run(run) if row.bench == Ok(0) => {
-                    results
-                        .pooled_over(run, &indices)
-                        .evaluation
-                        .report()
-                        .errors
-                        .overall
-                        .euler_rmse_deg
-                }
+                Cell::Run(run) if row.bench == Ok(0) => results.rmse_over(run, &indices),
                 _ => None,
             });
             SpeedBin {

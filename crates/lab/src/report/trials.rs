@@ -43,6 +43,28 @@ pub struct Trial {
     pub recorded_category: bool,
     /// Recording size, bytes (to schedule the longest first).
     pub bytes: u64,
+    /// The BVH clip it plays (`002_05`, `005_09_p2` for a piece) and the clip's performer
+    /// (`002`), from the trial metadata; `None` for procedural motion or older recordings.
+    pub clip: Option<(String, String)>,
+}
+
+/// The held-out CMU trials of one performer: every clip's trials, in clip order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PerformerClips {
+    /// Performer (CMU subject, `002`).
+    pub performer: String,
+    /// (clip, indices into [`Benchmark::trials`]).
+    pub clips: Vec<(String, Vec<usize>)>,
+}
+
+impl PerformerClips {
+    /// Every trial of the performer, clip by clip.
+    pub fn indices(&self) -> Vec<usize> {
+        self.clips
+            .iter()
+            .flat_map(|(_, t)| t.iter().copied())
+            .collect()
+    }
 }
 
 /// A benchmark folder: its garment, skeleton, provenance and the trials to score.
@@ -181,6 +203,32 @@ impl Benchmark {
             .filter(move |(_, t)| t.category == category)
     }
 
+    /// The scored held-out CMU trials grouped by performer, then clip, both in name order;
+    /// a trial that names no clip is left out.
+    pub fn cmu_performers(&self) -> Vec<PerformerClips> {
+        let mut groups: std::collections::BTreeMap<
+            &str,
+            std::collections::BTreeMap<&str, Vec<usize>>,
+        > = Default::default();
+        for (i, trial) in self.category(Category::TestCmu) {
+            if let Some((clip, performer)) = &trial.clip {
+                groups
+                    .entry(performer)
+                    .or_default()
+                    .entry(clip)
+                    .or_default()
+                    .push(i);
+            }
+        }
+        groups
+            .into_iter()
+            .map(|(performer, clips)| PerformerClips {
+                performer: performer.to_owned(),
+                clips: clips.into_iter().map(|(c, t)| (c.to_owned(), t)).collect(),
+            })
+            .collect()
+    }
+
     /// The test categories with at least one scored trial, in report order.
     pub fn scored_categories(&self) -> Vec<Category> {
         Category::ALL
@@ -276,6 +324,10 @@ fn read_trial(file: &Path) -> Result<(Trial, String, u8, Option<PathBuf>), Repor
         motion,
         seed,
         split,
+        clip: meta
+            .get("clip")
+            .cloned()
+            .zip(meta.get("performer").cloned()),
     };
     Ok((trial, field("looseness")?, imus, bvh))
 }
@@ -291,7 +343,64 @@ fn derived_unseen(motion: &str) -> Category {
 
 #[cfg(test)]
 mod tests {
-    use super::evenly_spaced;
+    use super::*;
+
+    fn trial(id: &str, category: Category, clip: Option<(&str, &str)>) -> Trial {
+        Trial {
+            file: PathBuf::from(format!("{id}.mcap")),
+            trial_id: id.into(),
+            subject: "109".into(),
+            motion: "bvh".into(),
+            seed: 0,
+            split: Split::Unseen,
+            category,
+            recorded_category: true,
+            bytes: 0,
+            clip: clip.map(|(c, p)| (c.into(), p.into())),
+        }
+    }
+
+    #[test]
+    fn cmu_trials_group_by_performer_then_clip_in_name_order() {
+        let trials = vec![
+            trial("a", Category::TestCmu, Some(("007_02", "007"))),
+            trial("b", Category::TestCmu, Some(("002_05", "002"))),
+            trial("c", Category::TestSubjects, None),
+            trial("d", Category::TestCmu, Some(("007_02", "007"))),
+            trial("e", Category::TestCmu, Some(("007_01", "007"))),
+            // A validation performer's clip is no held-out CMU trial.
+            trial("f", Category::Validation, Some(("003_01", "003"))),
+            trial("g", Category::TestCmu, None),
+        ];
+        let bench = Benchmark {
+            dir: PathBuf::new(),
+            looseness: "loose".into(),
+            imus_per_segment: 1,
+            skeleton: Skeleton::default_13(),
+            manifest: None,
+            total_trials: trials.len(),
+            seen_trials: 0,
+            available: [0, trials.len()],
+            trials,
+            bvh_dir: None,
+        };
+        let groups = bench.cmu_performers();
+        let group = |performer: &str, clips: &[(&str, &[usize])]| PerformerClips {
+            performer: performer.into(),
+            clips: clips
+                .iter()
+                .map(|(c, t)| (c.to_string(), t.to_vec()))
+                .collect(),
+        };
+        assert_eq!(
+            groups,
+            vec![
+                group("002", &[("002_05", &[1])]),
+                group("007", &[("007_01", &[4]), ("007_02", &[0, 3])]),
+            ]
+        );
+        assert_eq!(groups[1].indices(), vec![4, 0, 3]);
+    }
 
     #[test]
     fn evenly_spaced_keeps_order_and_spreads() {
