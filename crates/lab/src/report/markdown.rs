@@ -292,11 +292,7 @@ fn cmu_clips_section(data: &ReportData) -> String {
     if body.is_empty() {
         return String::new();
     }
-    let mut out = String::from(
-        "## Held-out CMU performers, clip by clip
-
-",
-    );
+    let mut out = String::from("## Held-out CMU performers, clip by clip\n\n");
     out += "The `test_cmu` rows above, performer by performer and clip by clip (the clip is the CMU file name, `SSS_TT`: performer, take), each pooled over the trials that play it (subjects and seeds). RMSE over all joint angles; in brackets the change against the baseline on the same frames; the last column is the end-to-end RMSE over the baseline's.\n\n";
     out += "| garment | performer · clip | trials | baseline | hybrid | end-to-end | end-to-end / baseline |\n|---|---|---|---|---|---|---|\n";
     out += &body;

@@ -80,12 +80,6 @@ impl BenchResults {
         self.pooled_over(run, &self.indices(split))
     }
 
-    /// Run `run` pooled over one category's trials.
-    pub fn pooled_category(&self, run: usize, category: crate::splits::Category) -> Pooled {
-        let indices: Vec<usize> = self.bench.category(category).map(|(i, _)| i).collect();
-        self.pooled_over(run, &indices)
-    }
-
     /// Run `run`'s RMSE over all joint angles of one category's trials, degrees.
     pub fn category_rmse(&self, run: usize, category: crate::splits::Category) -> Option<f64> {
         let indices: Vec<usize> = self.bench.category(category).map(|(i, _)| i).collect();
