@@ -135,6 +135,16 @@ def main() -> int:
                     raise SystemExit(f"report.md does not show {rmse:.2f}°")
                 checked += 2
 
+    # Every category and held-out CMU performer and clip of every row, pooled over its trials.
+    for group in figures["groups"]:
+        in_group = np.isin(frames.trial, group["trials"])
+        for run in group["runs"]:
+            rmse, _ = rmse_mae(frames.errors((frames.key == run_key(run)) & in_group))
+            close(f"{group['row']} {group['group']} {run['estimator']} RMSE", rmse, run["rmse_deg"])
+            if rmse is not None and f"{rmse:.2f}°" not in report:
+                raise SystemExit(f"report.md does not show {rmse:.2f}° ({group['row']} {group['group']})")
+            checked += 1
+
     # The MAE reduction against the baseline, as report.md prints it.
     table1 = figures["table1"]
     for split in ("seen", "unseen"):

@@ -44,6 +44,57 @@ fn cell_json(data: &ReportData, row: &Row, kind: &str, cell: &Cell) -> Value {
     entry
 }
 
+/// Every scored category and every held-out CMU performer and clip of every row, each
+/// pooled over its trials: the figures of the report's "By category of held-out data" and
+/// "Held-out CMU performers, clip by clip".
+fn groups_json(data: &ReportData) -> Vec<Value> {
+    let mut out = Vec::new();
+    for row in &data.rows {
+        let Ok(b) = row.bench else { continue };
+        let results = &data.benches[b];
+        let bench = &results.bench;
+        let mut groups: Vec<(String, Vec<usize>)> = bench
+            .scored_categories()
+            .into_iter()
+            .map(|c| {
+                (
+                    c.name().to_owned(),
+                    bench.category(c).map(|(i, _)| i).collect(),
+                )
+            })
+            .collect();
+        for performer in bench.cmu_performers() {
+            groups.push((format!("cmu {}", performer.performer), performer.indices()));
+            groups.extend(
+                performer
+                    .clips
+                    .into_iter()
+                    .map(|(clip, trials)| (format!("cmu {clip}"), trials)),
+            );
+        }
+        for (group, indices) in groups {
+            let runs: Vec<Value> = row
+                .cells
+                .iter()
+                .filter_map(|(_, cell)| match cell {
+                    Cell::Run(run) => {
+                        let mut entry = run_id(results, *run);
+                        entry["rmse_deg"] = json!(results.rmse_over(*run, &indices));
+                        Some(entry)
+                    }
+                    Cell::NotRun(_) => None,
+                })
+                .collect();
+            let trials: Vec<&str> = indices
+                .iter()
+                .map(|&i| bench.trials[i].trial_id.as_str())
+                .collect();
+            out.push(json!({ "row": row.label(), "group": group, "trials": trials, "runs": runs }));
+        }
+    }
+    out
+}
+
 /// The figures as JSON.
 pub fn figures_json(data: &ReportData) -> Value {
     let row = &data.rows[0];
@@ -130,5 +181,6 @@ pub fn figures_json(data: &ReportData) -> Value {
         "fig8": profile,
         "fig9": fig9,
         "trials": speeds,
+        "groups": groups_json(data),
     })
 }

@@ -16,7 +16,7 @@ use mocap_lab::commands::{DatasetOptions, dataset, evaluate_files};
 use mocap_lab::report::{ReportOptions, run};
 use mocap_lab::simulate::manifest::{MANIFEST, MANIFEST_FORMAT, Manifest, ManifestEntry};
 use mocap_lab::simulate::record_trial;
-use mocap_lab::simulate::trial::{MotionChoice, TrialPlan};
+use mocap_lab::simulate::trial::{LoadedClip, MotionChoice, TrialPlan};
 use mocap_lab::splits::{Category, HoldOuts, Split};
 use mocap_pipeline::EstimatorKind;
 use mocap_recording::{RecordingWriter, WriterOptions};
@@ -42,6 +42,12 @@ const LOOSE: [(&str, u32, MotionKind); 11] = [
     ("s12_walking_r1", 12, MotionKind::Walking),
     ("s09_arbitrary", 9, MotionKind::Arbitrary),
 ];
+/// Two real walking excerpts (CMU performers 002 and 007; tests/fixtures/cmu) in the loose
+/// benchmark: held-out CMU trials, by the paper-style rule, for the clip-by-clip table.
+const LOOSE_CLIPS: [(&str, u32, &str); 2] = [
+    ("s11_bvh_002_01", 11, "cmu/002_01_walk_excerpt.bvh"),
+    ("s12_bvh_007_03", 12, "cmu/007_03_walk_excerpt.bvh"),
+];
 const TIGHT: [(&str, u32, MotionKind); 4] = [
     ("s01_boxing_r1", 1, MotionKind::Boxing),
     ("s02_upper-arm-lifts_r1", 2, MotionKind::UpperArmLifts),
@@ -58,15 +64,35 @@ struct Fixture {
     split_seed: u64,
 }
 
-fn write_benchmark(dir: &Path, looseness: Looseness, trials: &[(&str, u32, MotionKind)]) {
+fn write_benchmark(
+    dir: &Path,
+    looseness: Looseness,
+    trials: &[(&str, u32, MotionKind)],
+    clips: &[(&str, u32, &str)],
+) {
     std::fs::create_dir_all(dir).unwrap();
     let mut entries = Vec::new();
-    for (i, &(id, subject, kind)) in trials.iter().enumerate() {
+    let procedural = trials
+        .iter()
+        .map(|&(id, subject, kind)| (id, subject, MotionChoice::Procedural(kind)));
+    let played = clips.iter().map(|&(id, subject, file)| {
+        let clip = LoadedClip::load(&mocap_testdata::fixture(file), None).unwrap();
+        (id, subject, MotionChoice::Bvh(std::sync::Arc::new(clip)))
+    });
+    for (i, (id, subject, motion)) in procedural.chain(played).enumerate() {
+        let (bvh_file, clip, performer) = match &motion {
+            MotionChoice::Bvh(clip) => (
+                Some(clip.path.display().to_string()),
+                Some(clip.stem()),
+                Some(clip.performer()),
+            ),
+            MotionChoice::Procedural(_) => (None, None, None),
+        };
         let plan = TrialPlan {
             trial_id: id.into(),
             subject,
             population_seed: 0,
-            motion: MotionChoice::Procedural(kind),
+            motion,
             seconds: Some(SECONDS),
             seed: BENCHMARK_SEED * 100 + i as u64,
             looseness,
@@ -76,6 +102,7 @@ fn write_benchmark(dir: &Path, looseness: Looseness, trials: &[(&str, u32, Motio
             time_warp: None,
             category: None,
         };
+        let (name, source) = (plan.motion.name(), plan.source());
         let sim = plan.simulation(mocap_sim::DEFAULT_EPOCH_NS).unwrap();
         let file = format!("{id}.mcap");
         let writer = RecordingWriter::create(dir.join(&file), WriterOptions::offline()).unwrap();
@@ -88,21 +115,16 @@ fn write_benchmark(dir: &Path, looseness: Looseness, trials: &[(&str, u32, Motio
         }
         let counts = record_trial(sim, &writer, &AtomicBool::new(false), || {}).unwrap();
         let summary = writer.finish().unwrap();
-        let unseen = mocap_lab::splits::is_unseen(&subject.to_string(), kind.name());
+        let unseen = mocap_lab::splits::is_unseen(&subject.to_string(), name);
         entries.push(ManifestEntry {
             file,
             trial_id: id.into(),
             subject,
-            motion: kind.name().into(),
-            bvh_file: None,
-            clip: None,
-            performer: None,
-            source: if kind == MotionKind::Arbitrary {
-                "arbitrary"
-            } else {
-                "pattern"
-            }
-            .into(),
+            motion: name.into(),
+            bvh_file,
+            clip,
+            performer,
+            source: source.into(),
             seed: plan.seed,
             looseness,
             imus_per_segment: 1,
@@ -115,7 +137,9 @@ fn write_benchmark(dir: &Path, looseness: Looseness, trials: &[(&str, u32, Motio
             mirrored: false,
             time_warp: None,
             split: if unseen { Split::Test } else { Split::Train },
-            category: if unseen {
+            category: if name == "bvh" {
+                Category::TestCmu
+            } else if unseen {
                 Category::TestSubjects
             } else {
                 Category::Train
@@ -148,8 +172,8 @@ fn fixture_set() -> &'static Fixture {
     FIXTURE.get_or_init(|| {
         let root = learned_support::scratch("report");
         let (loose, tight, models) = (root.join("loose"), root.join("tight"), root.join("models"));
-        write_benchmark(&loose, Looseness::Loose, &LOOSE);
-        write_benchmark(&tight, Looseness::Tight, &TIGHT);
+        write_benchmark(&loose, Looseness::Loose, &LOOSE, &LOOSE_CLIPS);
+        write_benchmark(&tight, Looseness::Tight, &TIGHT, &[]);
         std::fs::create_dir_all(&models).unwrap();
         for name in ["tilt_hybrid.onnx", "zero_e2e.onnx"] {
             std::fs::copy(fixture(name), models.join(name)).unwrap();
@@ -251,6 +275,35 @@ fn the_report_is_recomputed_independently_and_splits_as_the_dataset_does() {
         assert!(cell["seen"]["rmse_deg"].as_f64().is_some(), "{cell}");
     }
     assert!(report.contains("not run [1]"));
+
+    // The two walking excerpts are held-out CMU trials, shown performer by performer and
+    // clip by clip (report_check.py recomputes every such figure below).
+    let clips = &report[report
+        .find("## Held-out CMU performers, clip by clip")
+        .expect("the section")..];
+    for (performer, clip) in [
+        ("002", "002_01_walk_excerpt"),
+        ("007", "007_03_walk_excerpt"),
+    ] {
+        let pooled = table_row(
+            clips,
+            &format!("| loose · 1 IMU · IR on | **{performer}, all clips** |"),
+        );
+        let single = table_row(clips, &format!("| loose · 1 IMU · IR on | {clip} |"));
+        assert_eq!(pooled[2..], single[2..], "one clip per performer: {clips}");
+        assert!(single[5].contains("° ("), "{single:?}");
+    }
+    let groups: Vec<&str> = figures["groups"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|g| g["row"] == "loose · 1 IMU · IR on")
+        .map(|g| g["group"].as_str().unwrap())
+        .collect();
+    assert!(
+        groups.contains(&"test_cmu") && groups.contains(&"cmu 002_01_walk_excerpt"),
+        "{groups:?}"
+    );
 
     // Fig. 8 shows a seen-test arm-lift trial; every figure was drawn.
     let profile_trial = figures["fig8"]["trial_id"].as_str().unwrap();
