@@ -52,6 +52,7 @@ mod kernels;
 mod model;
 mod skeleton;
 mod spec;
+mod unit_row;
 mod window;
 
 pub use assemble::ImuReading;

@@ -503,7 +503,12 @@ impl OnnxModel {
                 (io.state_len > 0).then_some(io.state_len),
             ),
         ];
-        let mut optimised = model.into_optimized().map_err(tract("optimise"))?;
+        let mut optimised = model
+            .into_typed()
+            .and_then(|typed| typed.into_decluttered())
+            .map_err(tract("optimise"))?;
+        crate::unit_row::restore(&mut optimised).map_err(tract("optimise"))?;
+        optimised.optimize().map_err(tract("optimise"))?;
         if prepare_gathers {
             gather::prepare(&mut optimised);
         }
