@@ -44,10 +44,11 @@ fn cell_json(data: &ReportData, row: &Row, kind: &str, cell: &Cell) -> Value {
     entry
 }
 
-/// Every scored category and every held-out CMU performer and clip of every row, each
-/// pooled over its trials: the figures of the report's "By category of held-out data" and
-/// "Held-out CMU performers, clip by clip".
+/// Every scored category of every row, and every held-out CMU performer and clip of the
+/// clip table's rows, each pooled over its trials: the figures of the report's "By
+/// category of held-out data" and "Held-out CMU performers, clip by clip".
 fn groups_json(data: &ReportData) -> Vec<Value> {
+    let clip_rows = data.clip_table_rows();
     let mut out = Vec::new();
     for row in &data.rows {
         let Ok(b) = row.bench else { continue };
@@ -63,14 +64,16 @@ fn groups_json(data: &ReportData) -> Vec<Value> {
                 )
             })
             .collect();
-        for performer in bench.cmu_performers() {
-            groups.push((format!("cmu {}", performer.performer), performer.indices()));
-            groups.extend(
-                performer
-                    .clips
-                    .into_iter()
-                    .map(|(clip, trials)| (format!("cmu {clip}"), trials)),
-            );
+        if clip_rows.iter().any(|(shown, _)| std::ptr::eq(*shown, row)) {
+            for performer in bench.cmu_performers() {
+                groups.push((format!("cmu {}", performer.performer), performer.indices()));
+                groups.extend(
+                    performer
+                        .clips
+                        .into_iter()
+                        .map(|(clip, trials)| (format!("cmu {clip}"), trials)),
+                );
+            }
         }
         for (group, indices) in groups {
             let runs: Vec<Value> = row

@@ -251,18 +251,11 @@ fn categories_section(data: &ReportData) -> String {
     out
 }
 
-/// The held-out CMU performers of every benchmark a learned estimator ran on (the first
-/// such row of each), performer by performer and clip by clip: which real motion the
-/// networks carry over to and which they do not.
+/// The held-out CMU performers of [`ReportData::clip_table_rows`], performer by performer
+/// and clip by clip: which real motion the networks carry over to and which they do not.
 fn cmu_clips_section(data: &ReportData) -> String {
     let mut body = String::new();
-    let mut shown = std::collections::BTreeSet::new();
-    for row in &data.rows {
-        let Ok(b) = row.bench else { continue };
-        if !row.learned_ran() || !shown.insert(b) {
-            continue;
-        }
-        let bench = &data.benches[b];
+    for (row, bench) in data.clip_table_rows() {
         for performer in bench.bench.cmu_performers() {
             let whole = (
                 format!("**{}, all clips**", performer.performer),

@@ -200,6 +200,22 @@ pub struct ReportData {
     pub speed_bins: [Vec<SpeedBin>; 2],
 }
 
+impl ReportData {
+    /// The rows of the clip-by-clip table of the held-out CMU performers, with their
+    /// benchmark: the first row of each benchmark that a learned estimator ran on (a later
+    /// one, IR off, would repeat its clips with the generation-1 models).
+    pub fn clip_table_rows(&self) -> Vec<(&Row, &BenchResults)> {
+        let mut shown = std::collections::BTreeSet::new();
+        self.rows
+            .iter()
+            .filter_map(|row| {
+                let b = *row.bench.as_ref().ok()?;
+                (row.learned_ran() && shown.insert(b)).then(|| (row, &self.benches[b]))
+            })
+            .collect()
+    }
+}
+
 /// Opens the benchmarks, picks the models, scores everything.
 pub fn evaluate(
     args: &ReportOptions,
