@@ -48,30 +48,28 @@ fn cell_json(data: &ReportData, row: &Row, kind: &str, cell: &Cell) -> Value {
 /// clip table's rows, each pooled over its trials: the figures of the report's "By
 /// category of held-out data" and "Held-out CMU performers, clip by clip".
 fn groups_json(data: &ReportData) -> Vec<Value> {
-    let clip_rows = data.clip_table_rows();
+    let clip_rows: std::collections::BTreeSet<usize> = data
+        .clip_table_rows()
+        .into_iter()
+        .map(|(i, ..)| i)
+        .collect();
     let mut out = Vec::new();
-    for row in &data.rows {
+    for (i, row) in data.rows.iter().enumerate() {
         let Ok(b) = row.bench else { continue };
         let results = &data.benches[b];
         let bench = &results.bench;
         let mut groups: Vec<(String, Vec<usize>)> = bench
             .scored_categories()
             .into_iter()
-            .map(|c| {
-                (
-                    c.name().to_owned(),
-                    bench.category(c).map(|(i, _)| i).collect(),
-                )
-            })
+            .map(|c| (c.name().to_owned(), bench.category_indices(c)))
             .collect();
-        if clip_rows.iter().any(|(shown, _)| std::ptr::eq(*shown, row)) {
+        if clip_rows.contains(&i) {
             for performer in bench.cmu_performers() {
-                groups.push((format!("cmu {}", performer.performer), performer.indices()));
                 groups.extend(
                     performer
-                        .clips
+                        .groups()
                         .into_iter()
-                        .map(|(clip, trials)| (format!("cmu {clip}"), trials)),
+                        .map(|(name, trials)| (format!("cmu {name}"), trials)),
                 );
             }
         }

@@ -255,13 +255,15 @@ fn categories_section(data: &ReportData) -> String {
 /// and clip by clip: which real motion the networks carry over to and which they do not.
 fn cmu_clips_section(data: &ReportData) -> String {
     let mut body = String::new();
-    for (row, bench) in data.clip_table_rows() {
+    for (_, row, bench) in data.clip_table_rows() {
         for performer in bench.bench.cmu_performers() {
-            let whole = (
-                format!("**{}, all clips**", performer.performer),
-                performer.indices(),
-            );
-            for (name, indices) in std::iter::once(whole).chain(performer.clips) {
+            for (g, (name, indices)) in performer.groups().into_iter().enumerate() {
+                // The first group is the performer pooled over every clip.
+                let name = if g == 0 {
+                    format!("**{name}, all clips**")
+                } else {
+                    name
+                };
                 let rmse = row.cells.clone().map(|(_, cell)| match cell {
                     Cell::Run(run) => bench.rmse_over(run, &indices),
                     Cell::NotRun(_) => None,

@@ -82,8 +82,7 @@ impl BenchResults {
 
     /// Run `run`'s RMSE over all joint angles of one category's trials, degrees.
     pub fn category_rmse(&self, run: usize, category: crate::splits::Category) -> Option<f64> {
-        let indices: Vec<usize> = self.bench.category(category).map(|(i, _)| i).collect();
-        self.rmse_over(run, &indices)
+        self.rmse_over(run, &self.bench.category_indices(category))
     }
 
     /// Run `run`'s RMSE over all joint angles of the trials at `indices`, degrees.
@@ -201,16 +200,18 @@ pub struct ReportData {
 }
 
 impl ReportData {
-    /// The rows of the clip-by-clip table of the held-out CMU performers, with their
-    /// benchmark: the first row of each benchmark that a learned estimator ran on (a later
-    /// one, IR off, would repeat its clips with the generation-1 models).
-    pub fn clip_table_rows(&self) -> Vec<(&Row, &BenchResults)> {
+    /// The rows of the clip-by-clip table of the held-out CMU performers (their index in
+    /// [`Self::rows`], the row, its benchmark): the first row of each benchmark that a
+    /// learned estimator ran on (a later one, IR off, would repeat its clips with the
+    /// generation-1 models).
+    pub fn clip_table_rows(&self) -> Vec<(usize, &Row, &BenchResults)> {
         let mut shown = std::collections::BTreeSet::new();
         self.rows
             .iter()
-            .filter_map(|row| {
+            .enumerate()
+            .filter_map(|(i, row)| {
                 let b = *row.bench.as_ref().ok()?;
-                (row.learned_ran() && shown.insert(b)).then(|| (row, &self.benches[b]))
+                (row.learned_ran() && shown.insert(b)).then(|| (i, row, &self.benches[b]))
             })
             .collect()
     }

@@ -65,6 +65,15 @@ impl PerformerClips {
             .flat_map(|(_, t)| t.iter().copied())
             .collect()
     }
+
+    /// The groups the report scores: the performer pooled (named by the performer, `002`),
+    /// then each clip (`002_05`).
+    pub fn groups(self) -> Vec<(String, Vec<usize>)> {
+        let all = self.indices();
+        std::iter::once((self.performer, all))
+            .chain(self.clips)
+            .collect()
+    }
 }
 
 /// A benchmark folder: its garment, skeleton, provenance and the trials to score.
@@ -201,6 +210,11 @@ impl Benchmark {
             .iter()
             .enumerate()
             .filter(move |(_, t)| t.category == category)
+    }
+
+    /// The indices into [`Self::trials`] of one category's scored trials.
+    pub fn category_indices(&self, category: Category) -> Vec<usize> {
+        self.category(category).map(|(i, _)| i).collect()
     }
 
     /// The scored held-out CMU trials grouped by performer, then clip, both in name order;
@@ -400,6 +414,17 @@ mod tests {
             ]
         );
         assert_eq!(groups[1].indices(), vec![4, 0, 3]);
+        let named = |g: &[(&str, &[usize])]| -> Vec<(String, Vec<usize>)> {
+            g.iter().map(|(n, t)| (n.to_string(), t.to_vec())).collect()
+        };
+        assert_eq!(
+            groups[1].clone().groups(),
+            named(&[("007", &[4, 0, 3]), ("007_01", &[4]), ("007_02", &[0, 3])])
+        );
+        assert_eq!(
+            bench.category_indices(Category::TestCmu),
+            vec![0, 1, 3, 4, 6]
+        );
     }
 
     #[test]
