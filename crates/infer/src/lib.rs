@@ -65,7 +65,9 @@ pub use dataset::{
     TrialInfo, TrialRecorder, TrialRow, assign_seen_splits, default_category,
 };
 pub use error::{ConvertError, FeatureError, ModelError, SpecError};
-pub use model::{ModelIo, ModelMetadata, ModelOutputs, OnnxModel, keys, names, with_metadata};
+pub use model::{
+    ModelIo, ModelMetadata, ModelOutputs, OnnxModel, PlannedProduct, keys, names, with_metadata,
+};
 pub use skeleton::{SkeletonLayout, nominal_mounts};
 pub use spec::{FeatureParams, FeatureSpec, OrientationFeature, OutputKind, SPEC_VERSION};
 pub use window::ContextWindow;

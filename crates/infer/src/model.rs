@@ -367,6 +367,41 @@ pub struct OnnxModel {
     recurrent: Vec<f32>,
 }
 
+/// One matrix product of a planned model: `C[m × n] = A[m × k] · B[k × n]` with `A` the
+/// layer's weights, run by tract's kernel `kernel` in tiles of `mr × nr`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PlannedProduct {
+    /// tract-linalg's name of the kernel (`fma_mmm_f32_16x5`).
+    pub kernel: String,
+    /// Rows of the weights (the layer's outputs).
+    pub m: usize,
+    /// The summed axis (the layer's inputs).
+    pub k: usize,
+    /// Columns of the activations (rows of the frame: units of a local network).
+    pub n: usize,
+    /// The kernel's tile, rows.
+    pub mr: usize,
+    /// The kernel's tile, columns.
+    pub nr: usize,
+}
+
+impl PlannedProduct {
+    /// Multiply-adds the product needs.
+    pub fn macs(&self) -> usize {
+        self.m * self.k * self.n
+    }
+
+    /// Multiply-adds the kernel runs: `m` and `n` rounded up to whole tiles.
+    pub fn tile_macs(&self) -> usize {
+        self.m.div_ceil(self.mr) * self.mr * self.n.div_ceil(self.nr) * self.nr * self.k
+    }
+
+    /// Bytes of `f32` weights the product reads.
+    pub fn weight_bytes(&self) -> usize {
+        4 * self.m * self.k
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Input {
     Features,
@@ -546,6 +581,48 @@ impl OnnxModel {
             gate: vec![0.0; if io.gate { batch * joints } else { 0 }],
             recurrent: vec![0.0; io.state_len],
         })
+    }
+
+    /// The matrix products of the plan, in run order, as tract runs them: the yardstick of
+    /// how close a call is to the core's limit (`examples/roofline.rs`).
+    pub fn planned_products(&self) -> Vec<PlannedProduct> {
+        use tract_onnx::tract_core::ops::matmul::optimized::{OptMatMul, ProtoFusedSpec};
+        use tract_onnx::tract_hir::internal::DimLike;
+        let model = self.state.model();
+        let mut products = Vec::new();
+        for &id in self.state.plan().order_without_consts() {
+            let Some(op) = model.node(id).op_as::<OptMatMul>() else {
+                continue;
+            };
+            let dim =
+                |axis: Option<usize>| axis.map_or(Some(1), |a| op.c_fact.shape[a].to_usize().ok());
+            let k = op.micro_ops.iter().find_map(|spec| match spec {
+                ProtoFusedSpec::AddMatMul { geo, .. } => geo.k.to_usize().ok(),
+                _ => None,
+            });
+            let (Some(m), Some(n), Some(k)) = (dim(op.c_m_axis), dim(op.c_n_axis), k) else {
+                continue;
+            };
+            // Two kernels (a vector and a matrix one) only for a symbolic n; the shapes here
+            // are fixed, so the first is the one that runs unless n is 1 and another is 1 wide.
+            let Some(kernel) = op
+                .mmm
+                .iter()
+                .find(|mmm| (mmm.nr() == 1) == (n == 1))
+                .or(op.mmm.first())
+            else {
+                continue;
+            };
+            products.push(PlannedProduct {
+                kernel: kernel.name().to_owned(),
+                m,
+                k,
+                n,
+                mr: kernel.mr(),
+                nr: kernel.nr(),
+            });
+        }
+        products
     }
 
     /// Reads only the metadata of a model file, for tools that pick the spec from it.
@@ -850,6 +927,44 @@ mod tests {
             // An AVX-512 core left as it is (two ports, or no probe): tract's zmm kernels.
             assert!(zmm > 0, "{name}: {kernels:?}");
         }
+    }
+
+    #[test]
+    fn the_planned_products_are_the_layers_of_the_network() {
+        let bytes = std::fs::read(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/paper_e2e.onnx"),
+        )
+        .unwrap();
+        let metadata = OnnxModel::metadata_from_bytes(&bytes).unwrap();
+        let model = OnnxModel::from_bytes(&bytes, &metadata.spec, metadata.output_kind).unwrap();
+        let products = model.planned_products();
+        let shapes: Vec<(usize, usize, usize)> = products.iter().map(|p| (p.m, p.k, p.n)).collect();
+        // The paper-sized MLP, one frame: 1001 -> 4 x 128 -> 36, each a matrix-vector product.
+        let input = metadata.spec.input_len();
+        assert_eq!(
+            shapes,
+            [
+                (128, input, 1),
+                (128, 128, 1),
+                (128, 128, 1),
+                (128, 128, 1),
+                (36, 128, 1)
+            ]
+        );
+        for product in &products {
+            assert_eq!(product.nr, 1, "a vector kernel for one column: {product:?}");
+            assert!(product.tile_macs() >= product.macs(), "{product:?}");
+            assert_eq!(product.weight_bytes(), 4 * product.m * product.k);
+        }
+        let padded = PlannedProduct {
+            kernel: "k".into(),
+            m: 128,
+            k: 214,
+            n: 13,
+            mr: 16,
+            nr: 5,
+        };
+        assert_eq!(padded.tile_macs(), 128 * 15 * 214);
     }
 
     #[test]
