@@ -76,6 +76,8 @@ def _network(config: dict) -> str:
 def _loss(config: dict) -> str:
     if config.get("loss", "euler") == "geodesic":
         text = "geodesic angle between the answer and the true rotation"
+    elif config.get("loss") == "euler_mse":
+        text = "wrapped mean squared error of the Euler angles (the report's RMSE, squared)"
     else:
         text = "wrapped MAE (Eq. 4)"
     if config.get("form", "absolute") != "absolute":

@@ -43,7 +43,7 @@ from torch import nn
 
 ARCHITECTURES = ("mlp", "gru", "local")
 FORMS = ("absolute", "residual", "gated")
-LOSSES = ("euler", "geodesic")
+LOSSES = ("euler", "euler_mse", "geodesic")
 
 # Each joint's (parent, child) segments on the `default_13` skeleton, rooted at the head
 # (mocap_kinematics::Skeleton::default_13, docs/conventions.md), in the skeleton's joint order.
@@ -447,6 +447,13 @@ def wrapped_mae(predicted: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return wrap_angle(predicted - target).abs().mean()
 
 
+def euler_error(predicted: torch.Tensor, target: torch.Tensor, loss: str) -> torch.Tensor:
+    """Per sample, the mean absolute (``euler``) or squared (``euler_mse``) wrapped angle
+    error over the last axis."""
+    error = wrap_angle(predicted - target)
+    return (error.abs() if loss == "euler" else error * error).mean(-1)
+
+
 def answer(main: torch.Tensor, gate: torch.Tensor | None, baseline: torch.Tensor | None, form: str) -> torch.Tensor:
     """The network's final answer as Euler ``[z, y, x]`` per output (what is scored):
     the output itself (absolute, hybrid), or the composed joint rotations."""
@@ -457,18 +464,20 @@ def answer(main: torch.Tensor, gate: torch.Tensor | None, baseline: torch.Tensor
 
 def per_sample_loss(main, gate, baseline, target, *, form: str, loss: str, shrinkage: float = 0.0) -> torch.Tensor:
     """The training loss of each sample ``[...]``: Eq. 4's wrapped MAE over its Euler angles
-    (``euler``) or the mean geodesic angle over its rotations (``geodesic``), of the final
-    answer; plus, for residual forms, ``shrinkage`` × the mean correction angle."""
+    (``euler``), their mean squared wrapped error (``euler_mse``: what the report's RMSE
+    squares, so a large error weighs more than in Eq. 4) or the mean geodesic angle over its
+    rotations (``geodesic``), of the final answer; plus, for residual forms, ``shrinkage`` ×
+    the mean correction angle."""
     if form == "absolute":
-        if loss == "euler":
-            value = wrap_angle(main - target).abs().mean(-1)
+        if loss in ("euler", "euler_mse"):
+            value = euler_error(main, target, loss)
         else:
             q = euler_to_quat(main.unflatten(-1, (-1, 3)))
             value = geodesic(q, euler_to_quat(target.unflatten(-1, (-1, 3)))).mean(-1)
         return value
     q = compose(baseline, main, gate)
-    if loss == "euler":
-        value = wrap_angle(quat_to_euler(q).flatten(-2) - target).abs().mean(-1)
+    if loss in ("euler", "euler_mse"):
+        value = euler_error(quat_to_euler(q).flatten(-2), target, loss)
     else:
         value = geodesic(q, euler_to_quat(target.unflatten(-1, (-1, 3)))).mean(-1)
     if shrinkage > 0:

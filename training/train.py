@@ -2,7 +2,7 @@
 
     python -m training.train --data DIR --output hybrid|e2e --out models/NAME.onnx \
         [--layers 4 --width 128 --window 7 --imus 1 --ir on --orientation none ...] \
-        [--form absolute|residual|gated --architecture mlp|gru|local --loss euler|geodesic ...]
+        [--form absolute|residual|gated --architecture mlp|gru|local --loss euler|euler_mse|geodesic ...]
 
 Only the ``train`` and ``validation`` splits are opened: early stopping and every choice
 of the model are made on validation trials (held-out subjects and performers); the test
@@ -102,7 +102,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--quiet", action="store_true", help="no progress bar or epoch lines")
     parser.add_argument("--architecture", choices=ARCHITECTURES, default="mlp", help="mlp (one window per answer), gru (streams a state) or local (one MLP shared by the joints or segments, each reading its own two segments); default mlp")
     parser.add_argument("--form", choices=FORMS, default="absolute", help="end-to-end: absolute joint rotations (the paper), a residual on the baseline, or a gated residual (default absolute)")
-    parser.add_argument("--loss", choices=LOSSES, default="euler", help="wrapped Euler MAE (Eq. 4) or geodesic angle (default euler)")
+    parser.add_argument("--loss", choices=LOSSES, default="euler", help="wrapped Euler MAE (Eq. 4), wrapped Euler mean squared error, or geodesic angle (default euler)")
     parser.add_argument("--shrinkage", type=float, default=0.0, help="residual forms: λ of λ · mean correction angle added to the loss (default 0)")
     parser.add_argument("--baseline-input", action="store_true", help="the network also reads the baseline's joint rotations")
     parser.add_argument("--sequence-length", type=int, default=64, help="gru: frames per truncated-BPTT chunk (default 64)")

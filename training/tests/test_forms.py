@@ -8,7 +8,7 @@ import torch
 from training import fit as fitting
 from training.dataset import Dataset, load_split
 from training.fit import FitConfig, build_network, evaluate, final_answer, fit, lanes_of, predict
-from training.model import angle_metrics, baseline_euler, compose, exp_map, quat_mul
+from training.model import angle_metrics, baseline_euler, compose, exp_map, per_sample_loss, quat_mul
 from training.spec import select
 from training.synthetic import make_learnable_dataset
 
@@ -33,6 +33,10 @@ def splits(dataset, window):
 
 def baseline_mae_deg(split):
     return angle_metrics(baseline_euler(split.baselines()), split.outputs())["mae_deg"]
+
+
+def baseline_rmse_deg(split):
+    return angle_metrics(baseline_euler(split.baselines()), split.outputs())["rmse_deg"]
 
 
 def test_the_rotation_algebra_composes_on_the_right_and_exp_is_exact_at_zero():
@@ -93,6 +97,25 @@ def test_geodesic_loss_and_shrinkage_train_a_gated_network(corrected):
     result = fit(train, val, config)
     assert result.history[-1]["train_loss"] < result.history[0]["train_loss"]
     assert evaluate(result.model, val)["mae_deg"] < baseline_mae_deg(val)
+
+
+def test_the_squared_euler_loss_is_the_mean_squared_wrapped_error(corrected):
+    # Independent of the loss code: numpy's wrapped difference, squared, per sample.
+    rng = np.random.default_rng(3)
+    predicted = rng.uniform(-np.pi, np.pi, (5, 6))
+    target = predicted + rng.uniform(-0.5, 0.5, (5, 6)) + np.where(rng.random((5, 6)) < 0.3, 2 * np.pi, 0)
+    error = np.angle(np.exp(1j * (predicted - target)))
+    got = per_sample_loss(torch.from_numpy(predicted), None, None, torch.from_numpy(target),
+                          form="absolute", loss="euler_mse").numpy()
+    np.testing.assert_allclose(got, (error**2).mean(-1), rtol=1e-9, atol=1e-12)
+    mae = per_sample_loss(torch.from_numpy(predicted), None, None, torch.from_numpy(target),
+                          form="absolute", loss="euler").numpy()
+    np.testing.assert_allclose(mae, np.abs(error).mean(-1), rtol=1e-9, atol=1e-12)
+    # And it trains a gated network below the baseline.
+    train, val = splits(corrected, window=1)
+    result = fit(train, val, FitConfig(form="gated", loss="euler_mse", epochs=4, patience=4, **QUICK))
+    assert result.history[-1]["train_loss"] < result.history[0]["train_loss"]
+    assert evaluate(result.model, val)["rmse_deg"] < baseline_rmse_deg(val)
 
 
 def test_a_residual_form_is_refused_for_the_hybrid(corrected):
