@@ -76,6 +76,11 @@ variant e2e e2e_local_gated_balanced --form gated --architecture local --baselin
     --balance sources --validation-score source_ratio
 variant hybrid hybrid_local_balanced --architecture local --baseline-input \
     --balance sources --validation-score source_ratio
+# (Measured and not a variant: the balanced local end-to-end network trained on the mean
+# squared wrapped Euler error, --loss euler_mse, since the report scores the RMSE: validation
+# RMSE 11.28 against 10.34 deg and MAE 4.67 against 3.55 deg with the same 12-epoch budget
+# (best epoch 11 of 12), and by the shipping rule below 0.747 against 0.601 with floors
+# (0.621 against 0.529 as trained); stop 30.)
 # Gate floors, per joint, chosen on the validation trials only (mocap_lab::gate_floor: a
 # joint keeps the network only where it is at or below the rotation chain on every garment
 # the file serves and every motion source; a model without a gate: per joint the network or
