@@ -3,7 +3,7 @@
 //! `scripts/infer-vs-onnxruntime.sh` can run the two alternately in one run:
 //!
 //! ```text
-//! cargo run --release -p mocap-infer --example infer_timing -- [--calls 20000] MODEL.onnx ...
+//! cargo run --release -p mocap-infer --example infer_timing -- [--calls 20000] [--roofline] MODEL.onnx ...
 //! ```
 //!
 //! Every input the model has is fed (the window; the baseline's joint rotations where the

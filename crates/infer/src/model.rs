@@ -584,7 +584,9 @@ impl OnnxModel {
     }
 
     /// The matrix products of the plan, in run order, as tract runs them: the yardstick of
-    /// how close a call is to the core's limit (`examples/roofline.rs`).
+    /// how close a call is to the core's limit (`infer_timing --roofline`, in this crate's
+    /// examples). A product whose shape is not concrete is left out: none is, since every
+    /// input of the plan has a fixed shape.
     pub fn planned_products(&self) -> Vec<PlannedProduct> {
         use tract_onnx::tract_core::ops::matmul::optimized::{OptMatMul, ProtoFusedSpec};
         use tract_onnx::tract_hir::internal::DimLike;
@@ -603,8 +605,8 @@ impl OnnxModel {
             let (Some(m), Some(n), Some(k)) = (dim(op.c_m_axis), dim(op.c_n_axis), k) else {
                 continue;
             };
-            // Two kernels (a vector and a matrix one) only for a symbolic n; the shapes here
-            // are fixed, so the first is the one that runs unless n is 1 and another is 1 wide.
+            // tract keeps a vector and a matrix kernel side by side only where n is symbolic,
+            // to pick one by n at run time; take the one this n picks.
             let Some(kernel) = op
                 .mmm
                 .iter()
