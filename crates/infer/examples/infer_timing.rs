@@ -112,6 +112,10 @@ fn print_roofline(products: &[PlannedProduct], median_us: f64) {
             p.nr
         );
     }
+    if products.is_empty() {
+        println!("  no matrix product in the plan: no roofline");
+        return;
+    }
     let macs: usize = products.iter().map(PlannedProduct::macs).sum();
     let tile_macs: usize = products.iter().map(PlannedProduct::tile_macs).sum();
     let weight_bytes: usize = products.iter().map(PlannedProduct::weight_bytes).sum();
@@ -174,9 +178,10 @@ mod peak {
                 *a = _mm256_fmadd_ps(*a, x, y);
             }
         }
-        // SAFETY: a __m256 is eight f32.
+        // Every lane is summed, so none of the work can be left out. SAFETY: a __m256 is
+        // eight f32.
         acc.iter()
-            .map(|a| unsafe { std::mem::transmute::<__m256, [f32; 8]>(*a) }[0])
+            .flat_map(|a| unsafe { std::mem::transmute::<__m256, [f32; 8]>(*a) })
             .sum()
     }
 
@@ -222,9 +227,10 @@ mod peak {
                 }
             }
         }
-        // SAFETY: a __m256 is eight f32.
+        // Every lane is summed, so none of the work can be left out. SAFETY: a __m256 is
+        // eight f32.
         acc.iter()
-            .map(|a| unsafe { std::mem::transmute::<__m256, [f32; 8]>(*a) }[0])
+            .flat_map(|a| unsafe { std::mem::transmute::<__m256, [f32; 8]>(*a) })
             .sum()
     }
 }
