@@ -23,7 +23,9 @@ PY=.venv/bin/python
 
 # One benchmark per garment, all from benchmark seed 2026: the planner's hold-outs are the
 # same in each (training subjects 1-96, validation 97-108, test 109-120; CMU performers by
-# folder; the workwear garment family held out), so the rows differ only in the garment.
+# folder, and one whole take of each training performer validates: 001_14, 005_12, 006_12;
+# the workwear garment family held out), so the rows differ only in the garment. A trial an
+# earlier plan had and this one has not is removed from the folder.
 # `simulate --benchmark` keeps the trials already complete (a finished benchmark takes a
 # second); exports are redone, so an interrupted one never survives.
 # Each training performer's CMU clip is played by 8 subjects (each trial its own body, garment

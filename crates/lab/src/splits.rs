@@ -131,6 +131,13 @@ pub struct HoldOuts {
     pub train_performers: Vec<String>,
     /// Performers whose clips validate.
     pub validation_performers: Vec<String>,
+    /// Whole clips (file stems, `005_12`) of training performers that validate instead of
+    /// training: the validation performer walks, while the training performers dance,
+    /// dribble and climb, so without these validation would see none of the motion the
+    /// test performers' non-walking takes resemble. Empty in manifests written before
+    /// them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub validation_clips: Vec<String>,
     /// Held-out performers (`test_cmu`).
     pub test_performers: Vec<String>,
     /// Garment families of every trial but `test_garment` (drawn per trial).
@@ -150,6 +157,9 @@ impl Default for HoldOuts {
             test_subjects: (109, 120),
             train_performers: vec!["001".into(), "005".into(), "006".into()],
             validation_performers: vec!["003".into()],
+            // One take of each training performer's own kind of motion: a playground
+            // climb (001), a dance (005), a dribble (006); each a whole file.
+            validation_clips: vec!["001_14".into(), "005_12".into(), "006_12".into()],
             test_performers: vec!["002".into(), "007".into()],
             training_families: names(&mocap_sim::GarmentFamily::TRAINING),
             held_out_families: names(&mocap_sim::GarmentFamily::HELD_OUT),
@@ -170,6 +180,16 @@ impl HoldOuts {
             Some(Category::TestCmu)
         } else {
             None
+        }
+    }
+
+    /// The role of a clip, by its file stem (`005_12`, pieces included) and performer: a
+    /// validation clip validates; every other clip plays its performer's role.
+    pub fn clip_category(&self, file_stem: &str, performer: &str) -> Option<Category> {
+        if self.validation_clips.iter().any(|c| c == file_stem) {
+            Some(Category::Validation)
+        } else {
+            self.performer_category(performer)
         }
     }
 
@@ -212,6 +232,19 @@ mod tests {
                 assert!(a.iter().all(|p| !b.contains(p)), "{a:?} and {b:?} share");
             }
         }
+        // A validation clip is a training performer's, so the test performers stay whole.
+        assert!(!h.validation_clips.is_empty());
+        for clip in &h.validation_clips {
+            let performer = clip.split_once('_').unwrap().0;
+            assert_eq!(
+                h.performer_category(performer),
+                Some(Category::Train),
+                "{clip}"
+            );
+            assert_eq!(h.clip_category(clip, performer), Some(Category::Validation));
+        }
+        assert_eq!(h.clip_category("005_01", "005"), Some(Category::Train));
+        assert_eq!(h.clip_category("002_01", "002"), Some(Category::TestCmu));
         assert!(
             h.training_families
                 .iter()

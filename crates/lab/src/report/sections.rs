@@ -31,6 +31,26 @@ pub fn simulate_command(bench: &Benchmark) -> Option<String> {
     ))
 }
 
+/// The validation trials' sources, from the benchmark's hold-outs: "subjects 97–108, CMU
+/// performer 003, CMU takes 001_14, 005_12, 006_12 of training performers".
+fn validation_set(holdouts: &crate::splits::HoldOuts) -> String {
+    let (first, last) = holdouts.validation_subjects;
+    let mut out = format!("subjects {first}–{last}");
+    let list = |names: &[String]| names.join(", ");
+    match holdouts.validation_performers.len() {
+        0 => {}
+        1 => out += &format!(", CMU performer {}", list(&holdouts.validation_performers)),
+        _ => out += &format!(", CMU performers {}", list(&holdouts.validation_performers)),
+    }
+    if !holdouts.validation_clips.is_empty() {
+        out += &format!(
+            ", CMU takes {} of training performers",
+            list(&holdouts.validation_clips)
+        );
+    }
+    out
+}
+
 /// Where the data and models came from, and how errors are measured.
 pub fn provenance(data: &ReportData) -> String {
     let mut out = String::from("## Provenance\n\n");
@@ -71,7 +91,16 @@ pub fn provenance(data: &ReportData) -> String {
         data.split_seed, data.split_seed
     );
     out += "- Errors: per joint, intrinsic Z-Y′-X″ Euler angles of `q_parent_child`, each difference wrapped to (−180°, 180°]; RMSE and MAE over every angle of every valid joint-frame of a split, pooled over its trials (`mocap_kinematics::ErrorAccumulator`, as `mocapd eval` computes them). Frames before the first calibration are not scored.\n";
-    out += "- Never worse than the baseline, by construction on validation: every learned model carries a gate floor per joint (`mocap.io.gate_floor`), chosen after training by `mocapd gate-floor` on the validation trials only (subjects 97–108, CMU performer 003), per garment it serves and per motion source (patterns, daily activities, arbitrary motion, CMU clips): a joint keeps the network only at floors where its squared and absolute errors are at or below the baseline's in every such set, else it is the baseline's (floor 1; a model without a gate has only floors 0 and 1). The test categories below were never used for that choice.\n";
+    let validation = data
+        .benches
+        .iter()
+        .find_map(|b| b.bench.manifest.as_ref())
+        .map_or_else(String::new, |m| {
+            format!(" ({})", validation_set(&m.holdouts))
+        });
+    out += &format!(
+        "- Never worse than the baseline, by construction on validation: every learned model carries a gate floor per joint (`mocap.io.gate_floor`), chosen after training by `mocapd gate-floor` on the validation trials only{validation}, per garment it serves and per motion source (patterns, daily activities, arbitrary motion, CMU clips): a joint keeps the network only at floors where its squared and absolute errors are at or below the baseline's in every such set, else it is the baseline's (floor 1; a model without a gate has only floors 0 and 1). The test categories below were never used for that choice.\n"
+    );
     let used: Vec<_> = data
         .benches
         .iter()
@@ -194,4 +223,25 @@ pub fn appendix(data: &ReportData) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::splits::HoldOuts;
+
+    #[test]
+    fn the_validation_set_is_named_from_the_hold_outs() {
+        let mut holdouts = HoldOuts::default();
+        assert_eq!(
+            validation_set(&holdouts),
+            "subjects 97–108, CMU performer 003, CMU takes 001_14, 005_12, 006_12 of training performers"
+        );
+        // A manifest written before validation takes names none.
+        holdouts.validation_clips.clear();
+        assert_eq!(
+            validation_set(&holdouts),
+            "subjects 97–108, CMU performer 003"
+        );
+    }
 }

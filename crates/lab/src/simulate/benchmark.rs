@@ -5,6 +5,7 @@
 //! benchmark seed and the trial id alone, so a trial reproduces by itself and adding trials
 //! never changes the others.
 
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -110,6 +111,9 @@ pub struct BenchmarkReport {
     pub written: usize,
     /// Trials kept from an earlier run (same settings, file present).
     pub reused: usize,
+    /// Trials of an earlier run that the plan no longer has (its hold-outs or settings
+    /// changed), removed so the folder holds only the benchmark's trials.
+    pub removed: usize,
     /// Wall time, s.
     pub elapsed_s: f64,
     /// Whether the run was interrupted.
@@ -138,6 +142,11 @@ pub fn run(
     };
     let holdouts = HoldOuts::default();
     let mut planned = plan(settings, &holdouts, &clips);
+    // Every trial the full plan has, whichever categories this run writes.
+    let planned_files: HashSet<String> = planned
+        .iter()
+        .map(|t| format!("{}.mcap", t.plan.trial_id))
+        .collect();
     if let Some(categories) = &settings.categories {
         planned.retain(|trial| categories.contains(&trial.category));
     }
@@ -163,6 +172,7 @@ pub fn run(
         }
     }
     let reused = done.len();
+    let removed = remove_unplanned(dir, previous.as_ref(), &planned_files);
     // Longest first keeps the workers busy to the end.
     todo.sort_by(|a, b| b.1.total_cmp(&a.1));
     let total_frames: f64 = todo.iter().map(|(_, d)| d * mocap_sim::TRUTH_RATE_HZ).sum();
@@ -223,10 +233,26 @@ pub fn run(
     Ok(BenchmarkReport {
         written: entries.len() - reused,
         reused,
+        removed,
         elapsed_s: started.elapsed().as_secs_f64(),
         interrupted: !manifest.complete,
         manifest,
     })
+}
+
+/// Remove the files of the earlier manifest's trials that the full plan no longer has
+/// (a trial of a category this run leaves out stays); how many were removed. Only files
+/// the manifest lists are touched, so nothing the benchmark did not write is removed.
+fn remove_unplanned(dir: &Path, previous: Option<&Manifest>, planned: &HashSet<String>) -> usize {
+    let Some(previous) = previous else {
+        return 0;
+    };
+    previous
+        .trials
+        .iter()
+        .filter(|e| !planned.contains(&e.file))
+        .filter(|e| std::fs::remove_file(dir.join(&e.file)).is_ok())
+        .count()
 }
 
 /// Whether an earlier manifest entry is the trial planned now.
@@ -432,12 +458,17 @@ mod tests {
         let holdouts = HoldOuts::default();
         let trials = plan(&settings(1), &holdouts, &clips);
         let mut performers: BTreeMap<Category, BTreeSet<String>> = BTreeMap::new();
+        let mut files: BTreeMap<Category, BTreeSet<String>> = BTreeMap::new();
         for trial in &trials {
             if let MotionChoice::Bvh(clip) = &trial.plan.motion {
                 performers
                     .entry(trial.category)
                     .or_default()
                     .insert(clip.performer());
+                files
+                    .entry(trial.category)
+                    .or_default()
+                    .insert(clip.file_stem());
             }
         }
         let names = |list: &[String]| list.iter().cloned().collect::<BTreeSet<_>>();
@@ -445,10 +476,21 @@ mod tests {
             performers[&Category::Train],
             names(&holdouts.train_performers)
         );
-        assert_eq!(
-            performers[&Category::Validation],
-            names(&holdouts.validation_performers)
-        );
+        // Validation: the validation performer's clips and one take of each training
+        // performer, which no training trial plays.
+        let validation_files: BTreeSet<String> = files[&Category::Validation]
+            .iter()
+            .filter(|f| {
+                let performer = f.split_once('_').map_or(f.as_str(), |(p, _)| p);
+                holdouts.performer_category(performer) == Some(Category::Train)
+            })
+            .cloned()
+            .collect();
+        assert_eq!(validation_files, names(&holdouts.validation_clips));
+        assert!(files[&Category::Train].is_disjoint(&validation_files));
+        let mut validation_performers = names(&holdouts.validation_performers);
+        validation_performers.extend(names(&holdouts.train_performers));
+        assert_eq!(performers[&Category::Validation], validation_performers);
         assert_eq!(
             performers[&Category::TestCmu],
             names(&holdouts.test_performers)

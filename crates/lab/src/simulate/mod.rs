@@ -320,13 +320,18 @@ fn run_benchmark(
     let manifest = &report.manifest;
     let bytes: u64 = manifest.trials.iter().map(|t| t.bytes).sum();
     let summary = format!(
-        "{}: {} of {} trials complete ({} written now, {} kept), {:.2} h simulated, {:.0} MB, \
+        "{}: {} of {} trials complete ({} written now, {} kept{}), {:.2} h simulated, {:.0} MB, \
          {} clips excluded (see manifest.json), {:.0} s on {} workers{}",
         settings.dir.display(),
         manifest.trials.len(),
         manifest.planned_trials,
         report.written,
         report.reused,
+        if report.removed > 0 {
+            format!(", {} no longer planned removed", report.removed)
+        } else {
+            String::new()
+        },
         manifest.total_duration_s / 3600.0,
         bytes as f64 / 1e6,
         manifest.excluded_clips.len(),

@@ -3,13 +3,14 @@
 //! Training sees many bodies (subjects 1–96 of a generated population, the garment's fit and
 //! shape drawn per trial from the training families), every motion kind — the paper's five
 //! patterns, six activities of daily life, arbitrary motion — and the CMU clips of the
-//! training performers, each trial mirrored left to right with probability ½ and
-//! time-warped by U(0.8, 1.25). Validation and every test category are people, performers,
-//! motion seeds and garments that training never sees (see [`crate::splits`]):
+//! training performers but one whole take of each, each trial mirrored left to right with
+//! probability ½ and time-warped by U(0.8, 1.25). Validation and every test category are
+//! people, performers, takes, motion seeds and garments that training never sees (see
+//! [`crate::splits`]):
 //!
 //! | category | subjects | motion | garment |
 //! |---|---|---|---|
-//! | `validation` | 97–108 | every kind, arbitrary, the validation performer's clips | training families |
+//! | `validation` | 97–108 | every kind, arbitrary, the validation performer's clips, one held-out take of each training performer | training families |
 //! | `test_seen` | training subjects, new trials | patterns and daily activities | training families |
 //! | `test_subjects` | 109–120 | patterns and daily activities | training families |
 //! | `test_arbitrary` | 109–120 | arbitrary motion, new seeds | training families |
@@ -243,7 +244,7 @@ pub fn plan(
     // train_clip_subjects), spread by a stride coprime with the range so the clips cover
     // the subjects evenly.
     for (k, clip) in clips.iter().enumerate() {
-        let Some(category) = holdouts.performer_category(&clip.performer()) else {
+        let Some(category) = holdouts.clip_category(&clip.file_stem(), &clip.performer()) else {
             continue;
         };
         let (range, augment, players) = match category {

@@ -111,12 +111,16 @@ impl LoadedClip {
             .collect())
     }
 
+    /// The clip's file stem (`005_09`), the same for every piece of the file.
+    pub fn file_stem(&self) -> String {
+        self.path
+            .file_stem()
+            .map_or_else(String::new, |s| s.to_string_lossy().into_owned())
+    }
+
     /// The clip's name: the file stem (`005_01`), with the piece (`005_09_p2`).
     pub fn stem(&self) -> String {
-        let stem = self
-            .path
-            .file_stem()
-            .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+        let stem = self.file_stem();
         match self.piece {
             Some(piece) => format!("{stem}_p{piece}"),
             None => stem,
@@ -126,10 +130,7 @@ impl LoadedClip {
     /// The performer: the subject part of a CMU file name (`005` of `005_09.bvh`), else
     /// the whole stem.
     pub fn performer(&self) -> String {
-        let stem = self
-            .path
-            .file_stem()
-            .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+        let stem = self.file_stem();
         match stem.split_once('_') {
             Some((performer, _)) => performer.to_owned(),
             None => stem,

@@ -161,6 +161,18 @@ fn an_interrupted_benchmark_leaves_only_complete_listed_trials_and_resumes() {
     );
     std::fs::remove_file(&again).unwrap();
 
+    // A trial an earlier plan had and this one has not (its hold-outs changed) is listed in
+    // the manifest with its file; the next run removes it, so no export reads it.
+    let retired = "train_s999_retired.mcap";
+    std::fs::copy(dir.join(&trial.file), dir.join(retired)).unwrap();
+    let mut json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join(MANIFEST)).unwrap()).unwrap();
+    let mut entry = json["trials"][0].clone();
+    entry["file"] = retired.into();
+    entry["trial_id"] = "train_s999_retired".into();
+    json["trials"].as_array_mut().unwrap().push(entry);
+    std::fs::write(dir.join(MANIFEST), json.to_string()).unwrap();
+
     // The same command again keeps the finished trials (untouched) and adds to them.
     let modified = |file: &str| {
         std::fs::metadata(dir.join(file))
@@ -173,11 +185,16 @@ fn an_interrupted_benchmark_leaves_only_complete_listed_trials_and_resumes() {
         .iter()
         .map(|t| (t.file.clone(), modified(&t.file)))
         .collect();
-    let stdout = run_and_interrupt(&dir, before.len());
+    // (The manifest on disk lists one more until the run rewrites it.)
+    let stdout = run_and_interrupt(&dir, before.len() + 1);
     assert!(
-        stdout.contains(&format!(" {} kept", before.len())),
+        stdout.contains(&format!(
+            " {} kept, 1 no longer planned removed",
+            before.len()
+        )),
         "{stdout}"
     );
+    assert!(!dir.join(retired).exists());
     for (file, time) in &before {
         assert_eq!(modified(file), *time, "{file} was rewritten");
     }
