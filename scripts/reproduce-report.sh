@@ -82,7 +82,7 @@ variant hybrid hybrid_local_balanced --architecture local --baseline-input \
 # squared wrapped Euler error, --loss euler_mse, since the report scores the RMSE: validation
 # RMSE 11.28 against 10.34 deg and MAE 4.67 against 3.55 deg with the same 12-epoch budget
 # (best epoch 11 of 12), and by the shipping rule below 0.747 against 0.601 with floors
-# (0.621 against 0.529 as trained); stop 30.)
+# (0.621 against 0.529 as trained); stop 30, on the validation set before its CMU takes.)
 # Gate floors, per joint, chosen on the validation trials only (mocap_lab::gate_floor: a
 # joint keeps the network only where it is at or below the rotation chain on every garment
 # the file serves and every motion source; a model without a gate: per joint the network or
