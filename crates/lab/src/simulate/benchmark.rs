@@ -172,7 +172,7 @@ pub fn run(
         }
     }
     let reused = done.len();
-    let removed = remove_unplanned(dir, previous.as_ref(), &planned_files);
+    let removed = remove_unplanned(dir, previous.as_ref(), &planned_files)?;
     // Longest first keeps the workers busy to the end.
     todo.sort_by(|a, b| b.1.total_cmp(&a.1));
     let total_frames: f64 = todo.iter().map(|(_, d)| d * mocap_sim::TRUTH_RATE_HZ).sum();
@@ -242,17 +242,34 @@ pub fn run(
 
 /// Remove the files of the earlier manifest's trials that the full plan no longer has
 /// (a trial of a category this run leaves out stays); how many were removed. Only files
-/// the manifest lists are touched, so nothing the benchmark did not write is removed.
-fn remove_unplanned(dir: &Path, previous: Option<&Manifest>, planned: &HashSet<String>) -> usize {
-    let Some(previous) = previous else {
-        return 0;
-    };
-    previous
-        .trials
+/// the manifest lists are touched, so nothing the benchmark did not write is removed; one
+/// that cannot be removed is an error, since every export reads the whole folder.
+fn remove_unplanned(
+    dir: &Path,
+    previous: Option<&Manifest>,
+    planned: &HashSet<String>,
+) -> Result<usize, SimulateError> {
+    let mut removed = 0;
+    let stale = previous
+        .map(|m| m.trials.as_slice())
+        .unwrap_or_default()
         .iter()
-        .filter(|e| !planned.contains(&e.file))
-        .filter(|e| std::fs::remove_file(dir.join(&e.file)).is_ok())
-        .count()
+        .filter(|e| !planned.contains(&e.file));
+    for entry in stale {
+        let path = dir.join(&entry.file);
+        match std::fs::remove_file(&path) {
+            Ok(()) => removed += 1,
+            Err(cause) if cause.kind() == std::io::ErrorKind::NotFound => {}
+            Err(cause) => {
+                return Err(SimulateError::Io {
+                    path,
+                    action: "remove a trial the plan no longer has",
+                    cause,
+                });
+            }
+        }
+    }
+    Ok(removed)
 }
 
 /// Whether an earlier manifest entry is the trial planned now.
