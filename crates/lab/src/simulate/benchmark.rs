@@ -475,7 +475,7 @@ mod tests {
         let holdouts = HoldOuts::default();
         let trials = plan(&settings(1), &holdouts, &clips);
         let mut performers: BTreeMap<Category, BTreeSet<String>> = BTreeMap::new();
-        let mut files: BTreeMap<Category, BTreeSet<String>> = BTreeMap::new();
+        let mut files: BTreeMap<Category, BTreeSet<(String, String)>> = BTreeMap::new();
         for trial in &trials {
             if let MotionChoice::Bvh(clip) = &trial.plan.motion {
                 performers
@@ -485,7 +485,7 @@ mod tests {
                 files
                     .entry(trial.category)
                     .or_default()
-                    .insert(clip.file_stem());
+                    .insert((clip.file_stem(), clip.performer()));
             }
         }
         let names = |list: &[String]| list.iter().cloned().collect::<BTreeSet<_>>();
@@ -497,14 +497,17 @@ mod tests {
         // performer, which no training trial plays.
         let validation_files: BTreeSet<String> = files[&Category::Validation]
             .iter()
-            .filter(|f| {
-                let performer = f.split_once('_').map_or(f.as_str(), |(p, _)| p);
+            .filter(|(_, performer)| {
                 holdouts.performer_category(performer) == Some(Category::Train)
             })
-            .cloned()
+            .map(|(file, _)| file.clone())
             .collect();
         assert_eq!(validation_files, names(&holdouts.validation_clips));
-        assert!(files[&Category::Train].is_disjoint(&validation_files));
+        assert!(
+            files[&Category::Train]
+                .iter()
+                .all(|(file, _)| !validation_files.contains(file))
+        );
         let mut validation_performers = names(&holdouts.validation_performers);
         validation_performers.extend(names(&holdouts.train_performers));
         assert_eq!(performers[&Category::Validation], validation_performers);
