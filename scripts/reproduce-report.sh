@@ -48,13 +48,14 @@ rm -rf "$WORK/ds_mixed"
 # early stopping on validation MAE): the section "Forms compared" of the report scores them
 # all. Training only opens the train and validation splits.
 COMPARE="$WORK/compare"
+DATA="$WORK/ds_mixed"
 mkdir -p "$COMPARE"
-variant() { # KIND NAME ARGS...
+variant() { # KIND NAME ARGS...: trained on $DATA into $COMPARE
     local kind=$1 name=$2
     shift 2
     [ -f "$COMPARE/$name.onnx" ] && return
     echo "training $COMPARE/$name.onnx (progress: $WORK/train_$name.log)"
-    OMP_NUM_THREADS=1 "$PY" -m training.train --data "$WORK/ds_mixed" --output "$kind" \
+    OMP_NUM_THREADS=1 "$PY" -m training.train --data "$DATA" --output "$kind" \
         --out "$COMPARE/$name.onnx" --epochs 12 --patience 3 --input-noise 0.3 --weight-decay 1e-3 \
         "$@" > "$WORK/train_$name.log" 2>&1
     grep -E "^validation" "$WORK/train_$name.log" | sed "s|^|$name |"
@@ -85,8 +86,10 @@ variant hybrid hybrid_local_balanced --architecture local --baseline-input \
 # (0.621 against 0.529 as trained); stop 30, on the validation set before its CMU takes.)
 # Gate floors, per joint, chosen on the validation trials only (mocap_lab::gate_floor: a
 # joint keeps the network only where it is at or below the rotation chain on every garment
-# the file serves and every motion source; a model without a gate: per joint the network or
-# the baseline). Rerunning gives the same floors: the sweep replaces the old ones.
+# the file serves and every motion source, and the gain holds when each set's trials are
+# resampled, at the confidence a split-half check of the validation subjects chooses for
+# that model; a model without a gate: per joint the network or the baseline). Rerunning
+# gives the same floors: the sweep replaces the old ones (the bootstrap is seeded).
 mkdir -p "$WORK/floors"
 floors() { # MODEL OUT PRESET...: the sweep into $WORK/floors/<OUT's name>.{md,json}
     local model=$1 out=$2 report
@@ -145,11 +148,42 @@ ship() { # KIND VARIANT: models/KIND_default_13.onnx (any garment) and one per g
 }
 [ -f models/e2e_default_13.onnx ] || ship e2e "$(best e2e)"
 [ -f models/hybrid_default_13.onnx ] || ship hybrid "$(best hybrid)"
-# The generation-1 models without a generation-3 successor (IR off, 2 IMUs per segment).
-floors models/e2e_default_13_noir.onnx models/e2e_default_13_noir.onnx loose tight extreme
-floors models/hybrid_default_13_noir.onnx models/hybrid_default_13_noir.onnx loose tight extreme
-floors models/e2e_default_13_2imu.onnx models/e2e_default_13_2imu.onnx loose2imu
-floors models/hybrid_default_13_2imu.onnx models/hybrid_default_13_2imu.onnx loose2imu
+# The generation-1 models without a successor (IR off), re-floored, their cards' floors
+# section with them.
+for name in e2e_default_13_noir hybrid_default_13_noir; do
+    floors "models/$name.onnx" "models/$name.onnx" loose tight extreme
+    sed '/^## Gate floors (chosen after training/,$d' "models/$name.md" > "$WORK/card.md"
+    { cat "$WORK/card.md"; echo "## Gate floors (chosen after training, on validation trials only)"
+      echo; cat "$WORK/floors/$name.md"; } > "models/$name.md"
+done
+# The 2-IMU garment (generation 5): the two shipped local forms, source-balanced, trained on
+# the 2-IMU benchmark's own export and floored on its validation trials. They replaced the
+# generation-1 files (trained on 96 trials of five patterns), whose floors on this
+# validation set left them every joint the baseline's: by the validation rule 1.000 -> 0.667
+# (end-to-end) and 1.000 -> 0.818 (hybrid).
+rm -rf "$WORK/ds_loose2imu"
+"$MOCAPD" dataset "$WORK/loose2imu" --out "$WORK/ds_loose2imu"
+DATA="$WORK/ds_loose2imu"
+COMPARE="$WORK/compare2imu"
+mkdir -p "$COMPARE"
+variant e2e e2e_local_gated_balanced_2imu --form gated --architecture local --baseline-input \
+    --balance sources --validation-score source_ratio
+variant hybrid hybrid_local_balanced_2imu --architecture local --baseline-input \
+    --balance sources --validation-score source_ratio
+for kind in e2e hybrid; do
+    variant="${kind}_local_balanced_2imu"
+    [ $kind = e2e ] && variant=e2e_local_gated_balanced_2imu
+    name="${kind}_default_13_2imu"
+    if [ ! "$WORK/floors/$variant.json" -nt "$COMPARE/$variant.md" ]; then
+        floors "$COMPARE/$variant.onnx" "$COMPARE/$variant.onnx" loose2imu
+    fi
+    cmp -s "$COMPARE/$variant.onnx" "models/$name.onnx" && continue
+    cp "$COMPARE/$variant.onnx" "models/$name.onnx"
+    cp "$WORK/floors/$variant.md" "$WORK/floors/$name.md"
+    { cat "$COMPARE/$variant.md"; echo; echo "## Gate floors (chosen after training, on validation trials only)"
+      echo; cat "$WORK/floors/$name.md"; } > "models/$name.md"
+done
+COMPARE="$WORK/compare"
 "$MOCAPD" report --benchmark "$WORK/loose" --out docs --models models --compare "$COMPARE" \
     --extra-benchmark "$WORK/tight" --extra-benchmark "$WORK/extreme" \
     --extra-benchmark "$WORK/loose2imu"

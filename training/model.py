@@ -63,6 +63,8 @@ JOINT_SEGMENTS = {
         "right_knee": ("right_thigh", "right_shank"),
     }
 }
+# The 2-IMU garment has the same segments and joints; a unit reads both IMUs of its segments.
+JOINT_SEGMENTS["default_13_2imu"] = JOINT_SEGMENTS["default_13"]
 
 
 @dataclass(frozen=True)

@@ -233,3 +233,19 @@ def test_the_local_architecture_refuses_an_unknown_skeleton(corrected):
     train.skeleton = "other_7"
     with pytest.raises(ValueError, match="other_7"):
         build_network(train, FitConfig(layers=1, width=4, architecture="local", form="gated"))
+
+
+def test_a_local_network_on_the_2_imu_garment_reads_both_imus_of_its_two_segments():
+    """The 2-IMU skeleton has the 13 segments and 12 joints of `default_13`: each joint's
+    unit reads every channel of both IMUs on its parent and child, in every frame."""
+    from training.model import JOINT_SEGMENTS, local_layout
+
+    segments = sorted({s for pair in JOINT_SEGMENTS["default_13"].values() for s in pair})
+    channels = [f"{s}.imu{k}.{c}" for s in segments for k in (0, 1) for c in ("qw", "qx", "ir")]
+    joints = list(JOINT_SEGMENTS["default_13"])
+    layout = local_layout(channels, 2, joints, "default_13_2imu", "joints")
+    wrist = joints.index("left_wrist")
+    read = {channels[i % len(channels)] for i in layout.indices[wrist]}
+    assert read == {c for c in channels if c.split(".")[0] in ("left_forearm", "left_hand")}
+    assert layout.indices.shape == (12, 2 * 2 * 2 * 3)
+    assert (layout.indices[wrist] >= len(channels)).sum() == 12  # the second frame's

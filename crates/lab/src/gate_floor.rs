@@ -16,7 +16,10 @@
 //!    arbitrary motion, CMU clips: the test categories differ by source, so the check
 //!    does too), per joint: the sums of squared and of absolute Euler errors;
 //! 2. for each joint keep the floors at which both sums are at or below the baseline's in
-//!    *every* set (none kept: the floor is 1, the baseline);
+//!    *every* set and, with a confidence `c > 0`, the gain is not a matter of a few trials:
+//!    the lower `1 − c` quantile of the joint's squared-error gain over the baseline,
+//!    resampling the set's trials with replacement ([`BOOTSTRAP_RESAMPLES`] times, a fixed
+//!    seed), is at or above 0 (none kept: the floor is 1, the baseline);
 //! 3. of those, take the one with the lowest `Σ_garments SSE_joint / SSE_baseline,all
 //!    joints` over each garment's pooled validation trials (each garment weighs the same,
 //!    whatever its scale; the sum over joints of this is the mean of `MSE_model /
@@ -29,12 +32,22 @@
 //! Because every joint is at or below the baseline in every set, so is each set's pooled
 //! RMSE and MAE; the command checks this on the model it writes, and refuses to write a
 //! model that is not.
+//!
+//! Rule 2 on the mean alone keeps a network for a gain smaller than the spread between one
+//! group of trials and the next, so on new motion the joint can come out worse. The
+//! confidence is a hyper-parameter, chosen per model on its validation trials
+//! ([`auto_confidence`]) by [`split_half_study`]: choose the floors on the validation trials
+//! of the odd-numbered subjects at each of [`STUDY_CONFIDENCES`], count the sets worse than
+//! the baseline on those of the even-numbered ones (whose CMU clips differ) and the other
+//! way round, and take the confidence with the fewest, then the lowest mean RMSE relative
+//! to the baseline there, then the lowest confidence.
 
 use std::path::{Path, PathBuf};
 
 use mocap_infer::{OnnxModel, Split, keys, with_metadata};
 use mocap_pipeline::EstimatorKind;
 use mocap_service::EstimatorChoice;
+use rand::RngExt;
 use rayon::prelude::*;
 use serde_json::json;
 
@@ -61,7 +74,17 @@ pub struct GateFloorOptions {
     pub out: Option<PathBuf>,
     /// Worker threads (`None`: one per core).
     pub jobs: Option<u16>,
+    /// Rule 2's confidence in [0, 1): 0 is the mean rule (pooled sums at or below the
+    /// baseline's), `c > 0` also needs the bootstrap's lower `1 − c` quantile of the gain
+    /// at or above 0. `None`: [`auto_confidence`].
+    pub confidence: Option<f64>,
 }
+
+/// The confidences [`split_half_study`] compares.
+pub const STUDY_CONFIDENCES: [f64; 5] = [0.0, 0.5, 0.75, 0.9, 0.95];
+
+/// Resamples of a set's trials behind rule 2's lower quantile.
+pub const BOOTSTRAP_RESAMPLES: usize = 2000;
 
 /// One joint's error sums on a validation set (Euler angles, degrees).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,32 +110,60 @@ pub struct Score {
     pub rmse_deg: f64,
     /// Euler MAE over every valid joint-frame.
     pub mae_deg: f64,
-    /// Per joint, joint order.
+    /// Per joint, joint order: the sums over the trials.
     pub joints: Vec<JointSums>,
+    /// Per trial (the set's file order), per joint.
+    pub trials: Vec<Vec<JointSums>>,
+}
+
+/// One trial's per-joint sums from its evaluation.
+fn trial_sums(report: &EvalReport) -> Vec<JointSums> {
+    report
+        .errors
+        .joints
+        .iter()
+        .map(|j| {
+            let e = &j.errors;
+            let n = 3.0 * e.valid as f64;
+            JointSums {
+                squared: e.euler_rmse_deg.map_or(0.0, |r| r * r * n),
+                absolute: e.euler_mae_deg.map_or(0.0, |m| m * n),
+                valid: e.valid,
+            }
+        })
+        .collect()
 }
 
 impl Score {
-    fn from_report(report: &EvalReport) -> Option<Self> {
-        let overall = &report.errors.overall;
-        let joints = report
-            .errors
-            .joints
-            .iter()
-            .map(|j| {
-                let e = &j.errors;
-                let n = 3.0 * e.valid as f64;
-                JointSums {
-                    squared: e.euler_rmse_deg.map_or(0.0, |r| r * r * n),
-                    absolute: e.euler_mae_deg.map_or(0.0, |m| m * n),
-                    valid: e.valid,
-                }
+    /// The pooled score of trials (each per joint); `None` without a valid joint-frame.
+    pub fn from_trials(trials: Vec<Vec<JointSums>>) -> Option<Self> {
+        let count = trials.first()?.len();
+        let joints: Vec<JointSums> = (0..count)
+            .map(|j| JointSums {
+                squared: trials.iter().map(|t| t[j].squared).sum(),
+                absolute: trials.iter().map(|t| t[j].absolute).sum(),
+                valid: trials.iter().map(|t| t[j].valid).sum(),
             })
             .collect();
-        Some(Self {
-            rmse_deg: overall.euler_rmse_deg?,
-            mae_deg: overall.euler_mae_deg?,
+        let angles = 3.0 * joints.iter().map(|j| j.valid).sum::<u64>() as f64;
+        (angles > 0.0).then(|| Self {
+            rmse_deg: (joints.iter().map(|j| j.squared).sum::<f64>() / angles).sqrt(),
+            mae_deg: joints.iter().map(|j| j.absolute).sum::<f64>() / angles,
             joints,
+            trials,
         })
+    }
+
+    /// The score of the trials `keep` picks (in order).
+    fn subset(&self, keep: &[bool]) -> Option<Self> {
+        let trials = self
+            .trials
+            .iter()
+            .zip(keep)
+            .filter(|(_, k)| **k)
+            .map(|(t, _)| t.clone())
+            .collect();
+        Self::from_trials(trials)
     }
 
     fn at_or_below(&self, baseline: &Score) -> bool {
@@ -145,6 +196,8 @@ pub struct ValidationSet {
     pub source: String,
     /// Its validation trials.
     pub files: Vec<PathBuf>,
+    /// Each trial's subject number (`files` order): the split-half study's halves.
+    pub subjects: Vec<u32>,
     /// The rotation chain (Eq. 2 with the calibration) on them.
     pub baseline: Score,
 }
@@ -187,16 +240,22 @@ pub struct GateFloorChoice {
     pub sets: Vec<ValidationSet>,
     /// Every candidate floor on every joint, ascending.
     pub rows: Vec<FloorRow>,
+    /// Rule 2's confidence.
+    pub confidence: f64,
+    /// Whether the confidence was chosen by [`auto_confidence`] (else given).
+    pub auto: bool,
     /// The chosen floor per joint (rules 2 and 3).
     pub floors: Vec<f64>,
     /// The model with the chosen floors, per set.
     pub chosen: Vec<Score>,
+    /// [`split_half_study`] over [`STUDY_CONFIDENCES`].
+    pub study: Vec<StudyRow>,
 }
 
-/// Rules 2 and 3: per joint, the floor that is safe in every set with the lowest sum over
-/// the garments of the joint's squared errors relative to the baseline's over all joints;
-/// 1 (the baseline) where no floor is safe.
-pub fn select(sets: &[ValidationSet], rows: &[FloorRow]) -> Vec<f64> {
+/// Rules 2 and 3: per joint, the floor whose gain holds in every set (rule 2, with
+/// `confidence`) with the lowest sum over the garments of the joint's squared errors
+/// relative to the baseline's over all joints; 1 (the baseline) where no floor holds.
+pub fn select(sets: &[ValidationSet], rows: &[FloorRow], confidence: f64) -> Vec<f64> {
     let joints = sets.first().map_or(0, |s| s.baseline.joints.len());
     // Each set's share of its garment's pooled baseline squared error.
     let garment_total = |preset: &str| -> f64 {
@@ -206,6 +265,11 @@ pub fn select(sets: &[ValidationSet], rows: &[FloorRow]) -> Vec<f64> {
             .sum()
     };
     let totals: Vec<f64> = sets.iter().map(|s| garment_total(&s.preset)).collect();
+    let draws: Vec<Vec<Vec<u32>>> = if confidence > 0.0 {
+        sets.iter().map(resample_counts).collect()
+    } else {
+        vec![Vec::new(); sets.len()]
+    };
     (0..joints)
         .map(|joint| {
             rows.iter()
@@ -213,7 +277,8 @@ pub fn select(sets: &[ValidationSet], rows: &[FloorRow]) -> Vec<f64> {
                     row.scores
                         .iter()
                         .zip(sets)
-                        .all(|(s, set)| s.joints[joint].at_or_below(&set.baseline.joints[joint]))
+                        .zip(&draws)
+                        .all(|((s, set), d)| gain_holds(s, &set.baseline, joint, confidence, d))
                 })
                 .map(|row| {
                     let cost: f64 = row
@@ -228,6 +293,205 @@ pub fn select(sets: &[ValidationSet], rows: &[FloorRow]) -> Vec<f64> {
                 .map_or(1.0, |(_, floor)| floor)
         })
         .collect()
+}
+
+/// [`BOOTSTRAP_RESAMPLES`] draws of a set's trials with replacement, each as how often it
+/// draws every trial; seeded by the set's garment and source, so a choice repeats.
+fn resample_counts(set: &ValidationSet) -> Vec<Vec<u32>> {
+    let trials = set.baseline.trials.len();
+    let label = format!("gate-floor bootstrap {} {}", set.preset, set.source);
+    let mut rng = mocap_sim::seed::stream(0, &label, 0);
+    (0..BOOTSTRAP_RESAMPLES)
+        .map(|_| {
+            let mut counts = vec![0u32; trials];
+            for _ in 0..trials {
+                counts[rng.random_range(0..trials)] += 1;
+            }
+            counts
+        })
+        .collect()
+}
+
+/// Rule 2 for one joint in one set: the model's pooled sums at or below the baseline's and,
+/// with `confidence > 0`, the lower `1 − confidence` quantile over `draws` of the squared
+/// error the model saves at or above 0.
+fn gain_holds(
+    model: &Score,
+    baseline: &Score,
+    joint: usize,
+    confidence: f64,
+    draws: &[Vec<u32>],
+) -> bool {
+    if !model.joints[joint].at_or_below(&baseline.joints[joint]) {
+        return false;
+    }
+    if confidence <= 0.0 || draws.is_empty() {
+        return true;
+    }
+    let saved: Vec<f64> = model
+        .trials
+        .iter()
+        .zip(&baseline.trials)
+        .map(|(m, b)| b[joint].squared - m[joint].squared)
+        .collect();
+    let mut gains: Vec<f64> = draws
+        .iter()
+        .map(|counts| {
+            counts
+                .iter()
+                .zip(&saved)
+                .map(|(&k, s)| f64::from(k) * s)
+                .sum()
+        })
+        .collect();
+    let rank = (((1.0 - confidence) * gains.len() as f64) as usize).min(gains.len() - 1);
+    let (_, quantile, _) = gains.select_nth_unstable_by(rank, f64::total_cmp);
+    *quantile >= 0.0
+}
+
+/// One confidence in [`split_half_study`]: what the floors chosen on one half of the
+/// validation subjects do on the other half, summed over the two ways round.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyRow {
+    /// Rule 2's confidence.
+    pub confidence: f64,
+    /// Joints given to the network (floor below 1), over the two fits.
+    pub kept: usize,
+    /// (kept joint, set) pairs checked on the other half.
+    pub checked: usize,
+    /// Of those, the pairs where the joint's squared or absolute sum is above the baseline's.
+    pub worse_joints: usize,
+    /// Sets checked on the other half (twice the sets).
+    pub sets: usize,
+    /// Of those, the sets whose pooled RMSE or MAE is above the baseline's.
+    pub worse_sets: usize,
+    /// Mean of `RMSE / RMSE_baseline` over the sets checked.
+    pub ratio: f64,
+}
+
+/// The split-half study behind the confidence: for each confidence, choose the floors on
+/// the validation trials of the odd-numbered subjects and score them on the even-numbered
+/// ones, and the other way round (whole subjects, so also whole CMU takes: a take is played
+/// by two subjects of one parity). Sets without trials in both halves are left out.
+pub fn split_half_study(
+    sets: &[ValidationSet],
+    rows: &[FloorRow],
+    confidences: &[f64],
+) -> Vec<StudyRow> {
+    let halves: Vec<[Vec<bool>; 2]> = sets
+        .iter()
+        .map(|set| {
+            let odd: Vec<bool> = set.subjects.iter().map(|s| s % 2 == 1).collect();
+            let even = odd.iter().map(|o| !o).collect();
+            [odd, even]
+        })
+        .collect();
+    let both: Vec<usize> = (0..sets.len())
+        .filter(|&i| halves[i].iter().all(|h| h.iter().any(|&k| k)))
+        .collect();
+    let half_of = |h: usize| -> Option<(Vec<ValidationSet>, Vec<FloorRow>)> {
+        let part = |i: usize, score: &Score| score.subset(&halves[i][h]);
+        let fit_sets = both
+            .iter()
+            .map(|&i| {
+                Some(ValidationSet {
+                    baseline: part(i, &sets[i].baseline)?,
+                    files: Vec::new(),
+                    subjects: Vec::new(),
+                    ..sets[i].clone()
+                })
+            })
+            .collect::<Option<Vec<_>>>()?;
+        let fit_rows = rows
+            .iter()
+            .map(|row| {
+                Some(FloorRow {
+                    floor: row.floor,
+                    scores: both
+                        .iter()
+                        .map(|&i| part(i, &row.scores[i]))
+                        .collect::<Option<Vec<_>>>()?,
+                })
+            })
+            .collect::<Option<Vec<_>>>()?;
+        Some((fit_sets, fit_rows))
+    };
+    let (Some(odd), Some(even)) = (half_of(0), half_of(1)) else {
+        return Vec::new();
+    };
+    confidences
+        .iter()
+        .map(|&confidence| {
+            let mut row = StudyRow {
+                confidence,
+                kept: 0,
+                checked: 0,
+                worse_joints: 0,
+                sets: 0,
+                worse_sets: 0,
+                ratio: 0.0,
+            };
+            for ((fit_sets, fit_rows), (check_sets, check_rows)) in [(&odd, &even), (&even, &odd)] {
+                let floors = select(fit_sets, fit_rows, confidence);
+                row.kept += floors.iter().filter(|&&f| f < 1.0).count();
+                for (i, set) in check_sets.iter().enumerate() {
+                    let score = with_floors(check_rows, i, &floors);
+                    for (joint, floor) in floors.iter().enumerate() {
+                        if *floor < 1.0 {
+                            row.checked += 1;
+                            let j = &score.joints[joint];
+                            row.worse_joints +=
+                                usize::from(!j.at_or_below(&set.baseline.joints[joint]));
+                        }
+                    }
+                    row.sets += 1;
+                    row.worse_sets += usize::from(!score.at_or_below(&set.baseline));
+                    row.ratio += score.rmse_deg / set.baseline.rmse_deg;
+                }
+            }
+            row.ratio /= row.sets.max(1) as f64;
+            row
+        })
+        .collect()
+}
+
+/// The confidence [`split_half_study`] favours: the fewest sets worse than the baseline on
+/// the other half, then the lowest mean RMSE relative to the baseline there, then the
+/// lowest confidence. Without a study (no set has trials of both halves), the most cautious
+/// of [`STUDY_CONFIDENCES`].
+pub fn auto_confidence(study: &[StudyRow]) -> f64 {
+    study
+        .iter()
+        .min_by(|a, b| {
+            a.worse_sets
+                .cmp(&b.worse_sets)
+                .then(a.ratio.total_cmp(&b.ratio))
+                .then(a.confidence.total_cmp(&b.confidence))
+        })
+        .map_or(STUDY_CONFIDENCES[STUDY_CONFIDENCES.len() - 1], |row| {
+            row.confidence
+        })
+}
+
+/// Set `set`'s score with each joint at its own floor, from the rows' per-trial sums (a
+/// joint's floor changes only that joint's answer).
+fn with_floors(rows: &[FloorRow], set: usize, floors: &[f64]) -> Score {
+    let row_of = |floor: f64| {
+        rows.iter()
+            .find(|r| r.floor == floor)
+            .expect("every chosen floor is a row")
+    };
+    let per_joint: Vec<&Score> = floors.iter().map(|&f| &row_of(f).scores[set]).collect();
+    let trials = (0..per_joint[0].trials.len())
+        .map(|t| {
+            per_joint
+                .iter()
+                .enumerate()
+                .map(|(joint, score)| score.trials[t][joint])
+                .collect()
+        })
+        .collect();
+    Score::from_trials(trials).expect("the set has valid joint-frames")
 }
 
 impl GateFloorChoice {
@@ -289,7 +553,35 @@ impl GateFloorChoice {
             .zip(&self.floors)
             .map(|(joint, floor)| format!("{joint} {floor:.2}"))
             .collect();
-        text + &format!("\nfloors per joint: {}\n", floors.join(", "))
+        text += &format!(
+            "\nfloors per joint (confidence {}{}): {}\n",
+            self.confidence,
+            if self.auto {
+                ", chosen by the split-half check below"
+            } else {
+                ""
+            },
+            floors.join(", ")
+        );
+        if !self.study.is_empty() {
+            text += "\nSplit-half check of the rule (floors chosen on the odd-numbered validation \
+                     subjects, scored on the even-numbered ones, and the other way round):\n\n\
+                     | confidence | joints kept | kept joint · set worse than the baseline | \
+                     sets worse than the baseline | mean RMSE / baseline |\n|---|---|---|---|---|\n";
+            for row in &self.study {
+                text += &format!(
+                    "| {} | {} | {} of {} | {} of {} | {:.3} |\n",
+                    row.confidence,
+                    row.kept,
+                    row.worse_joints,
+                    row.checked,
+                    row.worse_sets,
+                    row.sets,
+                    row.ratio
+                );
+            }
+        }
+        text
     }
 
     /// The sweep as JSON (what the model's `mocap.io.gate_floor.selection` holds).
@@ -297,8 +589,19 @@ impl GateFloorChoice {
         json!({
             "rule": "per joint, on the validation trials of every benchmark: the floors whose \
                      squared and absolute error sums are at or below the baseline's on every \
-                     one (none: 1, the baseline), then the lowest sum over benchmarks of the \
-                     joint's squared errors over the baseline's of all joints",
+                     one and, with a confidence c > 0, whose bootstrap lower 1 - c quantile \
+                     of the squared-error gain (trials resampled) is at or above 0 (none: 1, \
+                     the baseline), then the lowest sum over benchmarks of the joint's \
+                     squared errors over the baseline's of all joints",
+            "confidence": self.confidence,
+            "confidence_rule": if self.auto {
+                "auto: of the split-half check's confidences, the fewest sets worse than the \
+                 baseline on the other half, then the lowest mean RMSE / baseline there, \
+                 then the lowest confidence"
+            } else {
+                "given"
+            },
+            "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
             "joints": self.joints,
             "floors": self.floors,
             "safe": self.safe(),
@@ -315,6 +618,15 @@ impl GateFloorChoice {
             "rows": self.rows.iter().map(|row| json!({
                 "floor": row.floor,
                 "scores": row.scores.iter().map(Score::to_json).collect::<Vec<_>>(),
+            })).collect::<Vec<_>>(),
+            "split_half": self.study.iter().map(|row| json!({
+                "confidence": row.confidence,
+                "kept": row.kept,
+                "checked": row.checked,
+                "worse_joints": row.worse_joints,
+                "sets": row.sets,
+                "worse_sets": row.worse_sets,
+                "ratio": row.ratio,
             })).collect::<Vec<_>>(),
         })
     }
@@ -362,6 +674,11 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
             "gate floor {bad} is not in [0, 1]"
         )));
     }
+    if let Some(bad) = options.confidence.filter(|c| !(0.0..1.0).contains(c)) {
+        return Err(LabError::Setting(format!(
+            "confidence {bad} is not in [0, 1)"
+        )));
+    }
     if options.benchmarks.is_empty() {
         return Err(LabError::Setting("give at least one benchmark".into()));
     }
@@ -404,6 +721,7 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
             preset: set.preset.clone(),
             source: set.source.clone(),
             files: set.files.clone(),
+            subjects: set.subjects.clone(),
             baseline: row[0].clone(),
         })
         .collect();
@@ -415,7 +733,11 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
             scores: scores.grid.iter().map(|row| row[f + 1].clone()).collect(),
         })
         .collect();
-    let chosen_floors = select(&sets, &rows);
+    let study = split_half_study(&sets, &rows, &STUDY_CONFIDENCES);
+    let confidence = options
+        .confidence
+        .unwrap_or_else(|| auto_confidence(&study));
+    let chosen_floors = select(&sets, &rows, confidence);
 
     // The model with the chosen floors, scored as it will ship.
     let text = floors_text(&chosen_floors);
@@ -425,12 +747,15 @@ pub fn choose(options: &GateFloorOptions) -> Result<GateFloorChoice, LabError> {
         joints,
         sets,
         rows,
+        confidence,
+        auto: options.confidence.is_none(),
         floors: chosen_floors,
         chosen: chosen
             .grid
             .into_iter()
             .map(|mut row| row.remove(0))
             .collect(),
+        study,
     };
     if !choice.safe() {
         return Err(LabError::Setting(format!(
@@ -468,13 +793,19 @@ fn evaluate_grid(
     models: &[Option<&Path>],
     kind: EstimatorKind,
 ) -> Result<Grid, LabError> {
-    let jobs: Vec<(usize, usize)> = (0..sets.len())
-        .flat_map(|set| (0..models.len()).map(move |model| (set, model)))
+    // One job per (set, trial, model), in that order: rule 2's bootstrap needs each trial.
+    let jobs: Vec<(usize, usize, usize)> = sets
+        .iter()
+        .enumerate()
+        .flat_map(|(set, files)| {
+            (0..files.files.len())
+                .flat_map(move |trial| (0..models.len()).map(move |model| (set, trial, model)))
+        })
         .collect();
     let reports: Vec<EvalReport> = pool.install(|| {
         jobs.par_iter()
             .with_max_len(1)
-            .map(|&(set, model)| {
+            .map(|&(set, trial, model)| {
                 let estimator = match models[model] {
                     None => EstimatorChoice {
                         kind: Some(EstimatorKind::Baseline),
@@ -486,7 +817,7 @@ fn evaluate_grid(
                         ..EstimatorChoice::default()
                     },
                 };
-                evaluate_files(&sets[set].files, &estimator)
+                evaluate_files(std::slice::from_ref(&sets[set].files[trial]), &estimator)
             })
             .collect::<Result<_, _>>()
     })?;
@@ -496,14 +827,28 @@ fn evaluate_grid(
         .iter()
         .map(|j| j.joint.clone())
         .collect();
-    let mut grid: Vec<Vec<Score>> = vec![Vec::with_capacity(models.len()); sets.len()];
-    for (&(set, _), report) in jobs.iter().zip(&reports) {
-        let score = Score::from_report(report).ok_or_else(|| LabError::Input {
-            path: sets[set].dir.clone(),
-            message: "no valid joint-frame in the validation trials".into(),
-        })?;
-        grid[set].push(score);
+    let mut trials: Vec<Vec<Vec<Vec<JointSums>>>> = sets
+        .iter()
+        .map(|set| vec![Vec::with_capacity(set.files.len()); models.len()])
+        .collect();
+    for (&(set, _, model), report) in jobs.iter().zip(&reports) {
+        trials[set][model].push(trial_sums(report));
     }
+    let grid = trials
+        .into_iter()
+        .zip(sets)
+        .map(|(per_model, set)| {
+            per_model
+                .into_iter()
+                .map(|t| {
+                    Score::from_trials(t).ok_or_else(|| LabError::Input {
+                        path: set.dir.clone(),
+                        message: "no valid joint-frame in the validation trials".into(),
+                    })
+                })
+                .collect::<Result<Vec<_>, _>>()
+        })
+        .collect::<Result<_, _>>()?;
     Ok(Grid { names, grid })
 }
 
@@ -513,11 +858,12 @@ struct ValidationFiles {
     preset: String,
     source: String,
     files: Vec<PathBuf>,
+    subjects: Vec<u32>,
 }
 
 /// The validation trials of a benchmark folder, by motion source (in name order).
 fn validation_trials(dir: &Path) -> Result<Vec<ValidationFiles>, LabError> {
-    let mut by_source: std::collections::BTreeMap<String, Vec<PathBuf>> = Default::default();
+    let mut by_source: std::collections::BTreeMap<String, Vec<(PathBuf, u32)>> = Default::default();
     let mut preset: Option<String> = None;
     for file in expand_inputs(&[dir.to_path_buf()])? {
         let (info, recorded) = trial_info(&file)?;
@@ -543,7 +889,11 @@ fn validation_trials(dir: &Path) -> Result<Vec<ValidationFiles>, LabError> {
             _ => preset = Some(info.preset.clone()),
         }
         if info.split == Split::Validation {
-            by_source.entry(source).or_default().push(file);
+            let subject = info.subject.parse().map_err(|_| LabError::Input {
+                path: file.clone(),
+                message: format!("the trial's subject {:?} is not a number", info.subject),
+            })?;
+            by_source.entry(source).or_default().push((file, subject));
         }
     }
     if by_source.is_empty() {
@@ -555,11 +905,15 @@ fn validation_trials(dir: &Path) -> Result<Vec<ValidationFiles>, LabError> {
     let preset = preset.unwrap_or_default();
     Ok(by_source
         .into_iter()
-        .map(|(source, files)| ValidationFiles {
-            dir: dir.to_path_buf(),
-            preset: preset.clone(),
-            source,
-            files,
+        .map(|(source, trials)| {
+            let (files, subjects) = trials.into_iter().unzip();
+            ValidationFiles {
+                dir: dir.to_path_buf(),
+                preset: preset.clone(),
+                source,
+                files,
+                subjects,
+            }
         })
         .collect())
 }
@@ -619,30 +973,43 @@ impl Drop for ScratchDir {
 mod tests {
     use super::*;
 
-    /// A score with two joints; `(squared, absolute)` sums per joint over 10 frames each.
-    fn score(joints: [(f64, f64); 2]) -> Score {
-        let joints: Vec<JointSums> = joints
+    /// One trial's sums with two joints; `(squared, absolute)` per joint over 10 frames each.
+    fn trial(joints: [(f64, f64); 2]) -> Vec<JointSums> {
+        joints
             .iter()
             .map(|&(squared, absolute)| JointSums {
                 squared,
                 absolute,
                 valid: 10,
             })
-            .collect();
-        let n = 3.0 * 20.0;
-        Score {
-            rmse_deg: (joints.iter().map(|j| j.squared).sum::<f64>() / n).sqrt(),
-            mae_deg: joints.iter().map(|j| j.absolute).sum::<f64>() / n,
-            joints,
-        }
+            .collect()
+    }
+
+    /// A score of one trial.
+    fn score(joints: [(f64, f64); 2]) -> Score {
+        Score::from_trials(vec![trial(joints)]).unwrap()
+    }
+
+    /// A score of trials whose first joint has these squared sums (absolute: a tenth) and
+    /// whose second joint is `second` / a tenth of it in each.
+    fn trials_with(first: &[f64], second: f64) -> Score {
+        let each = |&sq: &f64| trial([(sq, sq / 10.0), (second, second / 10.0)]);
+        Score::from_trials(first.iter().map(each).collect()).unwrap()
+    }
+
+    /// [`trials_with`] with the second joint at 100.
+    fn trials(first: &[f64]) -> Score {
+        trials_with(first, 100.0)
     }
 
     fn set(preset: &str, baseline: Score) -> ValidationSet {
+        let subjects = (1..=baseline.trials.len() as u32).collect();
         ValidationSet {
             dir: PathBuf::from(preset),
             preset: preset.into(),
             source: "pattern".into(),
             files: Vec::new(),
+            subjects,
             baseline,
         }
     }
@@ -680,10 +1047,10 @@ mod tests {
             },
         ];
         assert!(!rows[0].safe(&sets) && rows[1].safe(&sets) && !rows[2].safe(&sets));
-        assert_eq!(select(&sets, &rows), [0.3, 0.0]);
+        assert_eq!(select(&sets, &rows, 0.0), [0.3, 0.0]);
         // No safe floor for joint 0: the baseline (1).
         assert_eq!(
-            select(&sets, &[rows[0].clone(), rows[2].clone()]),
+            select(&sets, &[rows[0].clone(), rows[2].clone()], 0.0),
             [1.0, 0.0]
         );
         // A tie goes to the lower floor.
@@ -694,7 +1061,84 @@ mod tests {
             },
             rows[1].clone(),
         ];
-        assert_eq!(select(&sets, &tie), [0.3, 0.3]);
+        assert_eq!(select(&sets, &tie, 0.0), [0.3, 0.3]);
+    }
+
+    #[test]
+    fn a_gain_that_rests_on_one_trial_holds_on_the_mean_and_not_with_confidence() {
+        let sets = [set("loose", trials(&[200.0; 10]))];
+        let baseline = FloorRow {
+            floor: 1.0,
+            scores: vec![sets[0].baseline.clone()],
+        };
+        // One trial saves 100, the nine others each lose 5: pooled 55 better.
+        let mut lumpy = vec![205.0; 10];
+        lumpy[0] = 100.0;
+        let one_trial = FloorRow {
+            floor: 0.0,
+            scores: vec![trials(&lumpy)],
+        };
+        let rows = [one_trial, baseline.clone()];
+        assert_eq!(select(&sets, &rows, 0.0)[0], 0.0);
+        // Without the first trial, a resample is 50 worse: one in three draws leaves it out.
+        assert_eq!(select(&sets, &rows, 0.5)[0], 0.0);
+        assert_eq!(select(&sets, &rows, 0.9)[0], 1.0);
+        // Every trial saves 5: the gain holds at any confidence.
+        let steady = FloorRow {
+            floor: 0.0,
+            scores: vec![trials(&[195.0; 10])],
+        };
+        assert_eq!(select(&sets, &[steady, baseline], 0.95)[0], 0.0);
+    }
+
+    #[test]
+    fn the_split_half_study_scores_the_floors_of_each_half_on_the_other() {
+        // Subjects 1-4: the network saves 50 on odd subjects and loses 20 on even ones.
+        let sets = vec![set("loose", trials(&[200.0; 4]))];
+        let rows = vec![
+            FloorRow {
+                floor: 0.0,
+                scores: vec![trials_with(&[150.0, 220.0, 150.0, 220.0], 110.0)],
+            },
+            FloorRow {
+                floor: 1.0,
+                scores: vec![sets[0].baseline.clone()],
+            },
+        ];
+        // Pooled, the network is better: the whole set keeps it.
+        assert_eq!(select(&sets, &rows, 0.0), [0.0, 1.0]);
+        let study = split_half_study(&sets, &rows, &[0.0]);
+        let [row] = study.as_slice() else {
+            panic!("{study:?}")
+        };
+        // Chosen on the odd half it is kept and worse on the even half; chosen on the even
+        // half it is not kept. Joint 1 is never kept.
+        assert_eq!((row.kept, row.checked, row.worse_joints), (1, 1, 1));
+        assert_eq!((row.sets, row.worse_sets), (2, 1));
+        // Even half: 220 against 200 on joint 0, joint 1 the baseline's; odd half: the baseline.
+        let worse = ((220.0_f64 + 100.0) / (200.0 + 100.0)).sqrt();
+        assert!((row.ratio - (worse + 1.0) / 2.0).abs() < 1e-12, "{row:?}");
+    }
+
+    #[test]
+    fn auto_takes_the_fewest_sets_worse_then_the_lowest_ratio_then_the_lowest_confidence() {
+        let row = |confidence, worse_sets, ratio| StudyRow {
+            confidence,
+            kept: 0,
+            checked: 0,
+            worse_joints: 0,
+            sets: 24,
+            worse_sets,
+            ratio,
+        };
+        // The mean rule gains most but is worse on the other half more often.
+        let study = [row(0.0, 2, 0.70), row(0.5, 1, 0.75), row(0.9, 1, 0.80)];
+        assert_eq!(auto_confidence(&study), 0.5);
+        let tie = [row(0.0, 1, 0.75), row(0.5, 1, 0.75), row(0.9, 0, 1.0)];
+        assert_eq!(auto_confidence(&tie), 0.9);
+        assert_eq!(auto_confidence(&tie[..2]), 0.0);
+        // No study: the most cautious.
+        assert_eq!(auto_confidence(&[]), 0.95);
     }
 
     #[test]
@@ -704,14 +1148,17 @@ mod tests {
             floor: 0.5,
             scores: vec![score([(800.0, 180.0), (1200.0, 210.0)])],
         }];
-        let floors = select(&sets, &rows);
+        let floors = select(&sets, &rows, 0.0);
         assert_eq!(floors, [0.5, 1.0]);
         let choice = GateFloorChoice {
             joints: vec!["neck".into(), "l_knee".into()],
             chosen: vec![score([(800.0, 180.0), (1000.0, 200.0)])],
+            confidence: 0.0,
+            auto: false,
             floors,
             sets,
             rows,
+            study: Vec::new(),
         };
         assert!(choice.safe());
         let table = choice.to_markdown();
@@ -729,7 +1176,7 @@ mod tests {
             "{table}"
         );
         assert!(
-            table.contains("floors per joint: neck 0.50, l_knee 1.00"),
+            table.contains("floors per joint (confidence 0): neck 0.50, l_knee 1.00"),
             "{table}"
         );
         assert_eq!(choice.floors_text(), "0.5,1");

@@ -483,6 +483,27 @@ pub struct EvalArgs {
     #[command(flatten)]
     pub estimator: EstimatorArgs,
 }
+/// `mocapd gate-floor --confidence`: chosen per model, or given.
+#[cfg(feature = "lab")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Confidence {
+    /// `mocap_lab::gate_floor::auto_confidence`.
+    Auto,
+    /// In [0, 1).
+    Given(f64),
+}
+
+#[cfg(feature = "lab")]
+fn parse_confidence(text: &str) -> Result<Confidence, String> {
+    if text == "auto" {
+        return Ok(Confidence::Auto);
+    }
+    match text.parse::<f64>() {
+        Ok(c) if (0.0..1.0).contains(&c) => Ok(Confidence::Given(c)),
+        _ => Err(format!("expected auto or a number in [0, 1), got {text:?}")),
+    }
+}
+
 /// `mocapd gate-floor`.
 #[cfg(feature = "lab")]
 #[derive(Debug, Clone, clap::Args)]
@@ -494,9 +515,13 @@ pub struct EvalArgs {
 Only the validation trials of each benchmark are read (`mocapd simulate --benchmark DIR
 --categories validation` makes just those), one set per garment and motion source. The
 rule, per joint: the floors at which the joint's errors are at or below the baseline's in
-every set (none: 1, the baseline), then the one with the lowest squared errors relative to
-the baseline's, summed over the garments. The model with the chosen floors is checked at or
-below the baseline in every set before it is written; otherwise nothing is written.")]
+every set and the gain is sure (--confidence: resampling the set's trials, the gain's lower
+quantile is at or above 0; none: 1, the baseline), then the one with the lowest squared
+errors relative to the baseline's, summed over the garments. The model with the chosen
+floors is checked at or below the baseline in every set before it is written; otherwise
+nothing is written. The output ends with a split-half check of the rule at several
+confidences (chosen on odd-numbered validation subjects, scored on even-numbered ones, and
+the other way round).")]
 pub struct GateFloorArgs {
     /// The model: gated (floors from --floors), or without a gate (hybrid, absolute
     /// end-to-end: per joint the model or the baseline).
@@ -518,6 +543,12 @@ pub struct GateFloorArgs {
     /// Worker threads [default: the number of cores].
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
     pub jobs: Option<u16>,
+    /// How sure the gain must be, in [0, 1): the bootstrap's lower 1 - C quantile of a
+    /// joint's gain over the baseline (trials resampled) must be at or above 0 in every set;
+    /// 0 asks only that the pooled errors be at or below the baseline's. `auto`: the
+    /// confidence the split-half check favours (fewest sets worse on the other half).
+    #[arg(long, value_name = "C|auto", default_value = "auto", value_parser = parse_confidence)]
+    pub confidence: Confidence,
 }
 
 #[cfg(feature = "lab")]
@@ -532,6 +563,10 @@ impl From<&GateFloorArgs> for mocap_lab::gate_floor::GateFloorOptions {
                 .unwrap_or_else(mocap_lab::gate_floor::default_floors),
             out: args.out.clone(),
             jobs: args.jobs,
+            confidence: match args.confidence {
+                Confidence::Auto => None,
+                Confidence::Given(c) => Some(c),
+            },
         }
     }
 }

@@ -43,6 +43,9 @@ pub struct ModelFile {
     pub sha256: String,
     /// The gate floor of every joint (`mocap_infer::keys::GATE_FLOOR`; 1: the baseline's).
     pub gate_floors: Vec<f64>,
+    /// The confidence `mocapd gate-floor` chose the floors at (its selection record;
+    /// `None`: floors without that record, or from before the confidence).
+    pub floor_confidence: Option<f64>,
     /// How its output makes the answer and what network makes it, from its metadata:
     /// `gated residual · GRU (state 128)`, `absolute · MLP`, `displacement · MLP`.
     pub form: String,
@@ -50,8 +53,17 @@ pub struct ModelFile {
 
 impl ModelFile {
     /// Which joints the model answers, and at what gate floors: `12 of 12 (floors
-    /// 0.05–0.60)`, `1 of 12 (floor 0)`, `0 of 12 (every joint the baseline's)`.
+    /// 0.05–0.60)`, `1 of 12 (floor 0)`, `0 of 12 (every joint the baseline's)`, then the
+    /// confidence they were chosen at when the model records it (`; confidence 0.9`).
     pub fn joints_answered(&self) -> String {
+        let floors = self.floors_answered();
+        match self.floor_confidence {
+            Some(c) => format!("{floors}; confidence {c}"),
+            None => floors,
+        }
+    }
+
+    fn floors_answered(&self) -> String {
         let total = self.gate_floors.len();
         let answered: Vec<f64> = self
             .gate_floors
@@ -176,6 +188,11 @@ fn read(path: &Path) -> Result<ModelFile, String> {
         manifest_hash: metadata.manifest_hash.clone(),
         command: metadata.command.clone(),
         gate_floors: metadata.gate_floors.clone(),
+        floor_confidence: metadata
+            .properties
+            .get(crate::gate_floor::SELECTION_KEY)
+            .and_then(|text| serde_json::from_str::<serde_json::Value>(text).ok())
+            .and_then(|selection| selection["confidence"].as_f64()),
         form: describe_form(&metadata),
         sha256: Sha256::digest(&bytes)
             .iter()
@@ -228,6 +245,7 @@ mod tests {
             command: String::new(),
             sha256: String::new(),
             gate_floors: vec![0.0; 12],
+            floor_confidence: None,
             form: "absolute · MLP".into(),
         }
     }
@@ -241,6 +259,11 @@ mod tests {
         m.gate_floors[3] = 0.05;
         m.gate_floors[7] = 0.6;
         assert_eq!(m.joints_answered(), "2 of 12 (floors 0.05–0.60)");
+        m.floor_confidence = Some(0.9);
+        assert_eq!(
+            m.joints_answered(),
+            "2 of 12 (floors 0.05–0.60); confidence 0.9"
+        );
     }
 
     #[test]

@@ -85,6 +85,9 @@ fn the_gate_floor_is_chosen_by_the_rule_on_validation_trials_and_written_into_th
         bench.to_str().unwrap(),
         "--floors",
         "0.5,0,0.9",
+        // The mean rule, recomputed below from the sums; the bootstrap is unit-tested.
+        "--confidence",
+        "0",
         "--out",
         out.to_str().unwrap(),
         "--json",
@@ -256,5 +259,24 @@ fn gate_floor_refuses_what_it_cannot_use_in_one_line() {
         assert_eq!(output.status.code(), Some(1), "{args:?}: {stderr}");
         assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    }
+    // A confidence outside [0, 1) is refused by the flag parser, in one line too.
+    for bad in ["1", "1.5", "sure"] {
+        let output = mocapd(&[
+            "gate-floor",
+            "--model",
+            SHIPPED,
+            "--benchmark",
+            ".",
+            "--confidence",
+            bad,
+        ]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{bad}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.contains("expected auto or a number in [0, 1)"),
+            "{stderr}"
+        );
     }
 }
