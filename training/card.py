@@ -87,6 +87,23 @@ def _loss(config: dict) -> str:
     return text
 
 
+def holdout_lines(holdouts: list[dict]) -> list[str]:
+    """The card's hold-outs section from :meth:`training.dataset.Dataset.holdouts`."""
+    lines = [
+        "### Hold-outs (by source, from the manifest)",
+        "",
+        "| category | subjects | CMU performers | whole CMU takes of training performers | garment families |",
+        "|---|---|---|---|---|",
+    ]
+    for row in holdouts:
+        lines.append(
+            f"| {row['category']} | {row['subjects'] or '—'} | {', '.join(row['performers']) or '—'} "
+            f"| {', '.join(row['takes_of_training_performers']) or '—'} "
+            f"| {', '.join(row['garment_families']) or '—'} |"
+        )
+    return lines + [""]
+
+
 def _pool_rows(pool: dict[str, list[dict]]) -> list[str]:
     rows = [
         "| split | garment | motion source | trials | frames | mirrored | time-warped |",
@@ -144,6 +161,7 @@ def write_model_card(path: str | Path, *, name: str, summary: dict) -> Path:
             ["### Motion pool", "", *_pool_rows(summary["pool"]), ""]
             if summary.get("pool") else []
         ),
+        *(holdout_lines(summary["holdouts"]) if summary.get("holdouts") else []),
         "## Network and training",
         "",
         _network(config),

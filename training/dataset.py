@@ -163,6 +163,35 @@ class Dataset:
             row["warped"] += _warp(trial.get("time_warp")) != 1.0
         return [rows[key] for key in sorted(rows)]
 
+    def holdouts(self) -> list[dict]:
+        """Who and what each category holds (the train and validation splits, each test
+        category), by source, from the manifest's entries (no trial file is read): its
+        subjects as ranges, its CMU performers, the CMU takes it holds of performers that
+        also train (a whole take held out), and its garment families; in ``SPLITS`` order."""
+
+        def field(trial: dict, key: str) -> str:
+            return str(trial.get(key) or trial.get("metadata", {}).get(key) or "")
+
+        train_performers = {field(t, "performer") for t in self.trials("train")} - {""}
+        rows = []
+        for split in SPLITS:
+            for category in self.categories(split):
+                trials = self.trials(split, category)
+                subjects = sorted({int(field(t, "subject")) for t in trials if field(t, "subject").isdigit()})
+                takes = set()
+                if split != "train":
+                    takes = {field(t, "motion").removeprefix("bvh:") for t in trials
+                             if field(t, "performer") in train_performers
+                             and field(t, "motion").startswith("bvh:")}
+                rows.append({
+                    "category": category,
+                    "subjects": _ranges(subjects),
+                    "performers": sorted({field(t, "performer") for t in trials} - {""}),
+                    "takes_of_training_performers": sorted(takes),
+                    "garment_families": sorted({field(t, "garment_family") for t in trials} - {""}),
+                })
+        return rows
+
     def categories(self, split: str) -> list[str]:
         """The categories of ``split``'s trials, in order of first appearance."""
         return list(dict.fromkeys(t["category"] for t in self.trials(split)))
@@ -200,6 +229,17 @@ class Dataset:
         if not self.has_baseline:
             tensors["present"] = tensors["valid"].copy()
         return tensors
+
+
+def _ranges(numbers: list[int]) -> str:
+    """Sorted integers as runs: ``[1, 2, 3, 7]`` -> ``"1–3, 7"``."""
+    runs: list[list[int]] = []
+    for n in numbers:
+        if runs and n == runs[-1][1] + 1:
+            runs[-1][1] = n
+        else:
+            runs.append([n, n])
+    return ", ".join(f"{a}–{b}" if a != b else f"{a}" for a, b in runs)
 
 
 def trial_group(trial: dict) -> tuple[str, str]:

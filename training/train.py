@@ -70,6 +70,7 @@ def train_network(
         "input_len": spec.input_len,
         "trials": {name: len(split.trial_ids) for name, split in splits.items()},
         "pool": {name: dataset.pool(name) for name in ("train", "validation")},
+        "holdouts": dataset.holdouts(),
         "config": asdict(config),
         "best_epoch": result.best_epoch,
         "epochs_run": result.epochs_run,

@@ -260,3 +260,43 @@ def test_the_pool_counts_trials_frames_and_augmentation_by_garment_and_source(tm
         {"preset": "loose", "source": "cmu", "trials": 1, "frames": 2, "mirrored": 0, "warped": 0},
         {"preset": "loose", "source": "walking", "trials": 1, "frames": 4, "mirrored": 0, "warped": 0},
     ]
+
+
+def test_the_hold_outs_name_the_subjects_performers_held_out_takes_and_garments_of_each_category(tmp_path, full_spec):
+    """The card's hold-outs come from the manifest alone: subjects as ranges, CMU performers,
+    the whole takes of training performers that a non-training split holds, garment families."""
+    spec = select(full_spec, imus_per_segment=1, ir=False, orientation="none", window=3)
+    joints = len(spec.document["joints"])
+
+    def trial(trial_id, split, category, subject, motion, family, performer=None):
+        metadata = {"garment_family": family, **({"performer": performer} if performer else {})}
+        return {
+            "trial_id": trial_id, "subject": str(subject), "motion": motion, "preset": "loose", "seed": 1,
+            "split": split, "category": category, "metadata": metadata,
+            "features": np.zeros((2, len(spec.channels))),
+            "displacement": np.zeros((2, len(spec.outputs("displacement")))),
+            "joints": np.zeros((2, 3 * joints)),
+            "baseline": np.tile([1.0, 0, 0, 0], (2, joints)),
+            "present": np.ones(2), "valid": np.ones(2),
+        }
+
+    write_dataset(tmp_path, spec, [
+        trial("a", "train", "train", 1, "bvh:001_01", "regular", "001"),
+        trial("b", "train", "train", 2, "walking", "shell"),
+        trial("c", "train", "train", 3, "walking", "regular"),
+        trial("d", "validation", "validation", 97, "bvh:001_14", "regular", "001"),
+        trial("e", "validation", "validation", 98, "bvh:003_01", "regular", "003"),
+        trial("f", "test", "test_cmu", 109, "bvh:002_01", "regular", "002"),
+        trial("g", "test", "test_garment", 110, "walking", "workwear"),
+    ])
+    rows = Dataset.open(tmp_path).holdouts()
+    assert rows == [
+        {"category": "train", "subjects": "1–3", "performers": ["001"], "takes_of_training_performers": [],
+         "garment_families": ["regular", "shell"]},
+        {"category": "validation", "subjects": "97–98", "performers": ["001", "003"],
+         "takes_of_training_performers": ["001_14"], "garment_families": ["regular"]},
+        {"category": "test_cmu", "subjects": "109", "performers": ["002"], "takes_of_training_performers": [],
+         "garment_families": ["regular"]},
+        {"category": "test_garment", "subjects": "110", "performers": [], "takes_of_training_performers": [],
+         "garment_families": ["workwear"]},
+    ]

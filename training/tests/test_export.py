@@ -84,7 +84,10 @@ def test_the_cli_trains_exports_and_writes_a_model_card(small, tmp_path, capsys)
     assert metadata[export.KEY_COMMAND] in card
     assert metadata[export.KEY_SPEC_HASH] in card
     assert "| validation | 60 |" in card and "| validation (baseline) | 60 |" in card
-    assert "| train |" in card and "| test" not in card
+    metrics = card.split("## Metrics", 1)[1]
+    assert "| train |" in metrics and "| test" not in metrics
+    # The hold-outs name the test categories from the manifest alone.
+    assert "### Hold-outs" in card and "| test_seen |" in card.split("## Metrics", 1)[0]
     assert "form `absolute`" in card and "An MLP" in card
     # The motion pool: the small set's trials are all loose synthetic motion, unaugmented.
     dataset = Dataset.open(small)
