@@ -435,7 +435,9 @@ pub fn split_half_study(
                 let floors = select(fit_sets, fit_rows, confidence);
                 row.kept += floors.iter().filter(|&&f| f < 1.0).count();
                 for (i, set) in check_sets.iter().enumerate() {
-                    let score = with_floors(check_rows, i, &floors);
+                    let Some(score) = with_floors(check_rows, i, &set.baseline, &floors) else {
+                        continue;
+                    };
                     for (joint, floor) in floors.iter().enumerate() {
                         if *floor < 1.0 {
                             row.checked += 1;
@@ -474,15 +476,18 @@ pub fn auto_confidence(study: &[StudyRow]) -> f64 {
 }
 
 /// Set `set`'s score with each joint at its own floor, from the rows' per-trial sums (a
-/// joint's floor changes only that joint's answer).
-fn with_floors(rows: &[FloorRow], set: usize, floors: &[f64]) -> Score {
-    let row_of = |floor: f64| {
-        rows.iter()
-            .find(|r| r.floor == floor)
-            .expect("every chosen floor is a row")
-    };
-    let per_joint: Vec<&Score> = floors.iter().map(|&f| &row_of(f).scores[set]).collect();
-    let trials = (0..per_joint[0].trials.len())
+/// joint's floor changes only that joint's answer; a floor without a row is 1, the
+/// `baseline`); `None` without a valid joint-frame.
+fn with_floors(rows: &[FloorRow], set: usize, baseline: &Score, floors: &[f64]) -> Option<Score> {
+    let per_joint: Vec<&Score> = floors
+        .iter()
+        .map(|&floor| {
+            rows.iter()
+                .find(|r| r.floor == floor)
+                .map_or(baseline, |r| &r.scores[set])
+        })
+        .collect();
+    let trials = (0..baseline.trials.len())
         .map(|t| {
             per_joint
                 .iter()
@@ -491,7 +496,7 @@ fn with_floors(rows: &[FloorRow], set: usize, floors: &[f64]) -> Score {
                 .collect()
         })
         .collect();
-    Score::from_trials(trials).expect("the set has valid joint-frames")
+    Score::from_trials(trials)
 }
 
 impl GateFloorChoice {
@@ -1118,6 +1123,8 @@ mod tests {
         // Even half: 220 against 200 on joint 0, joint 1 the baseline's; odd half: the baseline.
         let worse = ((220.0_f64 + 100.0) / (200.0 + 100.0)).sqrt();
         assert!((row.ratio - (worse + 1.0) / 2.0).abs() < 1e-12, "{row:?}");
+        // Without the floor-1 row a joint left to the baseline scores as the baseline.
+        assert_eq!(split_half_study(&sets, &rows[..1], &[0.0]), study);
     }
 
     #[test]
