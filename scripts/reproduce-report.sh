@@ -2,11 +2,12 @@
 # Everything behind docs/report.md, from nothing: the benchmarks, the training sets, the
 # models (into models/, with their cards) and the report.
 #
-#   ./scripts/reproduce-report.sh [WORK_DIR]      # WORK_DIR default: bench-data/ (~9 GB)
+#   ./scripts/reproduce-report.sh [WORK_DIR]      # WORK_DIR default: bench-data/ (~13 GB)
 #
-# About 3 h on 2 cores (simulation ~2 min per benchmark of 690 trials, ~2 min to export
-# the training set, 10-30 min per form of nine, two at a time if you run them by hand,
-# gate floors ~40 min, the report ~3 min). Finished trials and models are kept, so an
+# About 4 h on 2 cores (simulation ~2 min per benchmark of 870 trials, ~2 min to export
+# the training set, 10-30 min per form of thirteen — nine compared, two for IR off, two for
+# 2 IMUs per segment — two at a time if you run them by hand, gate floors ~40 min, the
+# report ~4 min). Finished trials and models are kept, so an
 # interrupted run picks up where it stopped; delete a model to retrain it. Seeds are fixed: the same commands
 # give the same benchmarks, datasets and split; training is seeded (seed 0) and
 # deterministic on one machine.
@@ -148,14 +149,34 @@ ship() { # KIND VARIANT: models/KIND_default_13.onnx (any garment) and one per g
 }
 [ -f models/e2e_default_13.onnx ] || ship e2e "$(best e2e)"
 [ -f models/hybrid_default_13.onnx ] || ship hybrid "$(best hybrid)"
-# The generation-1 models without a successor (IR off), re-floored, their cards' floors
-# section with them.
-for name in e2e_default_13_noir hybrid_default_13_noir; do
-    floors "models/$name.onnx" "models/$name.onnx" loose tight extreme
-    sed '/^## Gate floors (chosen after training/,$d' "models/$name.md" > "$WORK/card.md"
-    { cat "$WORK/card.md"; echo "## Gate floors (chosen after training, on validation trials only)"
+# A form trained for another input, floored on the benchmarks it serves and shipped under
+# NAME with its card (where the file in models/ is not that model already).
+ship_one() { # VARIANT NAME PRESET...: $COMPARE/VARIANT.onnx -> models/NAME.onnx
+    local variant=$1 name=$2
+    shift 2
+    if [ ! "$WORK/floors/$variant.json" -nt "$COMPARE/$variant.md" ]; then
+        floors "$COMPARE/$variant.onnx" "$COMPARE/$variant.onnx" "$@"
+    fi
+    cmp -s "$COMPARE/$variant.onnx" "models/$name.onnx" && return
+    echo "shipping $variant as models/$name.onnx"
+    cp "$COMPARE/$variant.onnx" "models/$name.onnx"
+    cp "$WORK/floors/$variant.md" "$WORK/floors/$name.md"
+    { cat "$COMPARE/$variant.md"; echo; echo "## Gate floors (chosen after training, on validation trials only)"
       echo; cat "$WORK/floors/$name.md"; } > "models/$name.md"
-done
+}
+# IR off (generation 5): the two shipped forms trained on the same export without the IR
+# channels, floored for all three garments. They replaced the generation-1 files (five
+# patterns of an earlier benchmark), whose floors left them every joint the baseline's:
+# by the validation rule 1.000 -> 0.895 (end-to-end, six joints kept at confidence 0.9) and a
+# tie at 1.000 for the hybrid (every joint the baseline's), broken as trained (0.889 against
+# generation 1's 1.344).
+COMPARE="$WORK/compare_noir"
+mkdir -p "$COMPARE"
+variant e2e e2e_local_gated_balanced_noir --ir off --form gated --architecture local --baseline-input \
+    --balance sources --validation-score source_ratio
+variant hybrid hybrid_local_noir --ir off --architecture local --baseline-input
+ship_one e2e_local_gated_balanced_noir e2e_default_13_noir loose tight extreme
+ship_one hybrid_local_noir hybrid_default_13_noir loose tight extreme
 # The 2-IMU garment (generation 5): the two shipped local forms, source-balanced, trained on
 # the 2-IMU benchmark's own export and floored on its validation trials. They replaced the
 # generation-1 files (trained on 96 trials of five patterns), whose floors on this
@@ -170,19 +191,8 @@ variant e2e e2e_local_gated_balanced_2imu --form gated --architecture local --ba
     --balance sources --validation-score source_ratio
 variant hybrid hybrid_local_balanced_2imu --architecture local --baseline-input \
     --balance sources --validation-score source_ratio
-for kind in e2e hybrid; do
-    variant="${kind}_local_balanced_2imu"
-    [ $kind = e2e ] && variant=e2e_local_gated_balanced_2imu
-    name="${kind}_default_13_2imu"
-    if [ ! "$WORK/floors/$variant.json" -nt "$COMPARE/$variant.md" ]; then
-        floors "$COMPARE/$variant.onnx" "$COMPARE/$variant.onnx" loose2imu
-    fi
-    cmp -s "$COMPARE/$variant.onnx" "models/$name.onnx" && continue
-    cp "$COMPARE/$variant.onnx" "models/$name.onnx"
-    cp "$WORK/floors/$variant.md" "$WORK/floors/$name.md"
-    { cat "$COMPARE/$variant.md"; echo; echo "## Gate floors (chosen after training, on validation trials only)"
-      echo; cat "$WORK/floors/$name.md"; } > "models/$name.md"
-done
+ship_one e2e_local_gated_balanced_2imu e2e_default_13_2imu loose2imu
+ship_one hybrid_local_balanced_2imu hybrid_default_13_2imu loose2imu
 COMPARE="$WORK/compare"
 "$MOCAPD" report --benchmark "$WORK/loose" --out docs --models models --compare "$COMPARE" \
     --extra-benchmark "$WORK/tight" --extra-benchmark "$WORK/extreme" \
