@@ -12,6 +12,11 @@
 //! the same probe to the `f32` kernels by taking AVX-512F out of tract's instruction set
 //! (`TRACT_CPU_ISA=-avx512f`, which a user can also set, or override, by hand).
 //!
+//! On a core with two 512-bit FMA ports (an AMD EPYC of family 26, Zen 5) the zmm kernels
+//! stay; there the shipped end-to-end network's batched plans agree with one frame per
+//! call only to `f32` rounding, so replay serves it one frame at a time
+//! ([`plans_512_bit_kernels`]).
+//!
 //! tract fixes its instruction set at its first kernel lookup, process-wide, so the
 //! choice is made once, at the first model read ([`choose_kernel_width`]); outputs differ
 //! from the zmm kernels' only by `f32` rounding order, as between any two CPUs.
@@ -55,4 +60,22 @@ pub(crate) fn choose_kernel_width() {
             TRACT_CPU_ISA.set(Some(edit.to_owned()));
         }
     });
+}
+
+/// Whether tract plans this process's `f32` matrix products with its 512-bit kernels: on an
+/// AVX-512F core that neither this crate (a one-port core) nor the user
+/// (`TRACT_CPU_ISA=-avx512f`) took them from. With them a batched plan may sum in another
+/// order than one frame per run (the shipped end-to-end network's do), and replay's
+/// bit-for-bit probe then serves that model one frame at a time (`mocap_pipeline`).
+pub fn plans_512_bit_kernels() -> bool {
+    choose_kernel_width();
+    #[cfg(target_arch = "x86_64")]
+    {
+        use tract_onnx::tract_core::tract_linalg::isa::{Isa, native};
+        native().has(Isa::X86_64Avx512f)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }

@@ -445,8 +445,9 @@ impl OnnxModel {
     /// As [`OnnxModel::from_bytes`], planned for `batch` frames per run: every run then
     /// takes `batch` windows (and baselines) one after the other and returns `batch`
     /// answers in the same order. Each frame's answer is the one a batch-1 model gives it
-    /// bit for bit where tract runs the same kernels for both shapes: so on this project's
-    /// x86-64 test machines for every committed model (a test below), and the pipeline
+    /// bit for bit where tract's kernels for both shapes sum alike: with its 256-bit
+    /// kernels, for every committed model (a test below); with its 512-bit kernels (a
+    /// two-port AVX-512 core, `crate::kernels`) only to `f32` rounding. The pipeline
     /// probes it on the running CPU before it batches. Only for a stateless model: a
     /// recurrent one carries its state from one frame to the next.
     pub fn from_bytes_batched(
@@ -886,6 +887,25 @@ mod tests {
             .collect()
     }
 
+    /// The kernel each planned matrix product of `model` runs, by name (tract picks one of
+    /// an `OptMatMul`'s kernels by the product's `n`).
+    fn kernels_run(model: &OnnxModel) -> Vec<String> {
+        use tract_onnx::tract_core::ops::matmul::optimized::OptMatMul;
+        model
+            .state
+            .model()
+            .nodes()
+            .iter()
+            .filter_map(|node| node.op_as::<OptMatMul>())
+            .map(|op| {
+                let n = op
+                    .c_n_axis
+                    .map_or(1, |axis| op.c_fact.shape[axis].as_i64().unwrap() as usize);
+                op.mmm[op.mode_picker.pick(n).unwrap()].name().to_owned()
+            })
+            .collect()
+    }
+
     fn has_avx512f() -> bool {
         #[cfg(target_arch = "x86_64")]
         return std::arch::is_x86_feature_detected!("avx512f");
@@ -1105,6 +1125,21 @@ mod tests {
             let mut one = OnnxModel::from_bytes(&bytes, &spec, kind).unwrap();
             let mut many = OnnxModel::from_bytes_batched(&bytes, &spec, kind, BATCH).unwrap();
             assert_eq!(many.batch(), BATCH);
+            // Bit for bit with tract's 256-bit (and narrower) kernels, as on every machine the
+            // project has been measured on; with its 512-bit kernels (a two-port AVX-512 core:
+            // `crate::kernels`) the batched shape's kernel sums in another order, so the
+            // answers agree to f32 rounding and the pipeline's probe runs one frame at a time.
+            let (kernels_one, kernels_many) = (kernels_run(&one), kernels_run(&many));
+            let exact = !kernels_one
+                .iter()
+                .chain(&kernels_many)
+                .any(|kernel| kernel.contains("avx512"));
+            if !exact {
+                eprintln!(
+                    "{name}: 512-bit kernels ({kernels_many:?} batched, {kernels_one:?} one frame): \
+                     answers compared to f32 rounding, not bit for bit"
+                );
+            }
             let batched = many
                 .run_with(&features, reads_baseline.then_some(&baseline[..]))
                 .unwrap();
@@ -1118,18 +1153,35 @@ mod tests {
                             .then(|| &baseline[frame * 4 * joints..(frame + 1) * 4 * joints]),
                     )
                     .unwrap();
-                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(
-                    bits(single.values),
-                    bits(&values[frame * outputs..(frame + 1) * outputs]),
-                    "{name}, frame {frame}"
+                let alike = |single: &[f32], batched: &[f32], what: &str| {
+                    if exact {
+                        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                        assert_eq!(
+                            bits(single),
+                            bits(batched),
+                            "{name}, {what} of frame {frame}"
+                        );
+                    } else {
+                        assert_eq!(
+                            single.len(),
+                            batched.len(),
+                            "{name}, {what} of frame {frame}"
+                        );
+                        for (a, b) in single.iter().zip(batched) {
+                            assert!(
+                                (a - b).abs() <= 1e-4 * a.abs().max(1.0),
+                                "{name}, {what} of frame {frame}: {a} against {b}"
+                            );
+                        }
+                    }
+                };
+                alike(
+                    single.values,
+                    &values[frame * outputs..(frame + 1) * outputs],
+                    "values",
                 );
                 if let (Some(single), Some(gate)) = (single.gate, &gate) {
-                    assert_eq!(
-                        bits(single),
-                        bits(&gate[frame * joints..(frame + 1) * joints]),
-                        "{name}, gate of frame {frame}"
-                    );
+                    alike(single, &gate[frame * joints..(frame + 1) * joints], "gate");
                 }
             }
             // A batch of the wrong size is refused, not read short.

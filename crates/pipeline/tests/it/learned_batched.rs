@@ -93,9 +93,19 @@ fn batched_frames_are_the_frames_one_at_a_time_bit_for_bit() {
             (20, 3, 24),
             (mocap_pipeline::SHARED_REPLAY_BATCH, 2, 256),
         ];
+        // With tract's 512-bit kernels (a two-port AVX-512 core) a batched plan may sum in
+        // another order, and the pipeline's probe then serves one frame at a time.
+        let may_decline = mocap_infer::plans_512_bit_kernels();
         for (batch, lanes, granted_as) in batchings {
             let (batched, granted) = frames(&events, build(), &skeleton, batch, lanes);
-            assert_eq!(granted, granted_as, "{}", path.display());
+            if may_decline && granted == 1 {
+                eprintln!(
+                    "{}: not batched on this core (512-bit kernels)",
+                    path.display()
+                );
+            } else {
+                assert_eq!(granted, granted_as, "{}", path.display());
+            }
             assert_eq!(batched.len(), single.len());
             for (a, b) in single.iter().zip(&batched) {
                 assert_eq!(
