@@ -1126,9 +1126,10 @@ mod tests {
             let mut many = OnnxModel::from_bytes_batched(&bytes, &spec, kind, BATCH).unwrap();
             assert_eq!(many.batch(), BATCH);
             // Bit for bit with tract's 256-bit (and narrower) kernels, as on every machine the
-            // project has been measured on; with its 512-bit kernels (a two-port AVX-512 core:
-            // `crate::kernels`) the batched shape's kernel sums in another order, so the
-            // answers agree to f32 rounding and the pipeline's probe runs one frame at a time.
+            // project has been measured on before; with its 512-bit kernels (a two-port
+            // AVX-512 core: `crate::kernels`) the batched shape's kernel may sum in another
+            // order, so only agreement to f32 rounding is asserted, and the pipeline's probe
+            // then runs such a model one frame at a time.
             let (kernels_one, kernels_many) = (kernels_run(&one), kernels_run(&many));
             let exact = !kernels_one
                 .iter()
