@@ -887,25 +887,6 @@ mod tests {
             .collect()
     }
 
-    /// The kernel each planned matrix product of `model` runs, by name (tract picks one of
-    /// an `OptMatMul`'s kernels by the product's `n`).
-    fn kernels_run(model: &OnnxModel) -> Vec<String> {
-        use tract_onnx::tract_core::ops::matmul::optimized::OptMatMul;
-        model
-            .state
-            .model()
-            .nodes()
-            .iter()
-            .filter_map(|node| node.op_as::<OptMatMul>())
-            .map(|op| {
-                let n = op
-                    .c_n_axis
-                    .map_or(1, |axis| op.c_fact.shape[axis].as_i64().unwrap() as usize);
-                op.mmm[op.mode_picker.pick(n).unwrap()].name().to_owned()
-            })
-            .collect()
-    }
-
     fn has_avx512f() -> bool {
         #[cfg(target_arch = "x86_64")]
         return std::arch::is_x86_feature_detected!("avx512f");
@@ -1130,7 +1111,14 @@ mod tests {
             // AVX-512 core: `crate::kernels`) the batched shape's kernel may sum in another
             // order, so only agreement to f32 rounding is asserted, and the pipeline's probe
             // then runs such a model one frame at a time.
-            let (kernels_one, kernels_many) = (kernels_run(&one), kernels_run(&many));
+            let kernels = |model: &OnnxModel| -> Vec<String> {
+                model
+                    .planned_products()
+                    .into_iter()
+                    .map(|p| p.kernel)
+                    .collect()
+            };
+            let (kernels_one, kernels_many) = (kernels(&one), kernels(&many));
             let exact = !kernels_one
                 .iter()
                 .chain(&kernels_many)
