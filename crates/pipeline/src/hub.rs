@@ -4,7 +4,9 @@
 //! datagram by a [`GarmentFactory`]. Every garment keeps its own skeleton, reorder windows,
 //! clocks, fusion, calibration and estimator state, so one garment's faults never touch
 //! another's frames. Like the pipeline it is sans-IO and judged only at the times it is
-//! given, so replaying a hub's recorded datagrams reproduces every garment's frames.
+//! given, so replaying a hub's recorded datagrams reproduces every garment's frames; a
+//! datagram given a time the hub has already been polled past is taken at that poll
+//! ([`Hub::taken_at`], the time a live caller records).
 
 use std::collections::BTreeMap;
 
@@ -51,6 +53,8 @@ pub struct Hub {
     refused: Vec<u16>,
     counters: HubCounters,
     scratch: Vec<FrameOutput>,
+    /// The latest hub time the hub was judged at (polled, or given a datagram), ns.
+    judged_ns: u64,
 }
 
 impl Hub {
@@ -62,7 +66,19 @@ impl Hub {
             refused: Vec::new(),
             counters: HubCounters::default(),
             scratch: Vec::new(),
+            judged_ns: 0,
         }
+    }
+
+    /// The hub time a datagram stamped `stamped_ns` is taken at: its stamp, or the latest
+    /// time the hub was already judged at when that is later. A live caller stamps each
+    /// datagram as the socket gives it, and may poll past the stamp (building the frames
+    /// due in between without it) before the datagram reaches the hub; the datagram then
+    /// counts from the poll on. A caller that records datagrams records this time, so a
+    /// replay hands each one to the frame it reached live. Every push takes its datagram
+    /// at this time.
+    pub fn taken_at(&self, stamped_ns: u64) -> u64 {
+        stamped_ns.max(self.judged_ns)
     }
 
     /// Take one datagram received at hub time `receive_ns`; frames that fell due before it
@@ -95,6 +111,7 @@ impl Hub {
         out: &mut Vec<(u16, FrameOutput)>,
         verified: bool,
     ) {
+        let receive_ns = self.taken_at(receive_ns);
         self.poll(receive_ns, out);
         self.counters.datagrams += 1;
         let decoded = if verified {
@@ -136,6 +153,7 @@ impl Hub {
 
     /// Emit every frame of every garment due at or before hub time `now_ns`.
     pub fn poll(&mut self, now_ns: u64, out: &mut Vec<(u16, FrameOutput)>) {
+        self.judged_ns = self.judged_ns.max(now_ns);
         for (&garment_id, pipeline) in &mut self.garments {
             pipeline.poll(now_ns, &mut self.scratch);
             out.extend(self.scratch.drain(..).map(|frame| (garment_id, frame)));

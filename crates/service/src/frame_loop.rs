@@ -203,7 +203,9 @@ impl Running {
     /// Check one datagram, count it, and hand it to its garment's pipeline if admitted.
     fn datagram(&mut self, datagram: Datagram) {
         let parts = &mut self.parts;
-        let (bytes, receive_ns) = (&*datagram.bytes, datagram.receive_ns);
+        // The socket reader stamped it; the loop may have built frames past the stamp
+        // before taking it. It counts from then on, live and (recorded so) in a replay.
+        let (bytes, receive_ns) = (&*datagram.bytes, parts.hub.taken_at(datagram.receive_ns));
         let garment_id = match parts.verifier.receive(bytes, &SlotLimits::UNRESTRICTED) {
             Ok(view) => view.header().garment_id,
             Err(ReceiveError::Auth(error)) => {
