@@ -660,6 +660,32 @@ impl OnnxModel {
         Ok(self.run_with(input, None)?.values)
     }
 
+    /// Another runner of this model's plan, for another thread: the same optimised graph
+    /// (so the same answers, bit for bit, on the same CPU) with its own tract state, input
+    /// tensors and buffers, a recurrent state from zero, and no planning.
+    pub fn twin(&self) -> Result<Self, ModelError> {
+        let state = self
+            .state
+            .plan()
+            .spawn()
+            .map_err(|e| tract_error("start", e))?;
+        Ok(Self {
+            metadata: self.metadata.clone(),
+            input_len: self.input_len,
+            batch: self.batch,
+            state,
+            inputs: self
+                .inputs
+                .iter()
+                .map(|(role, tensor)| (*role, Arc::new((**tensor).clone())))
+                .collect(),
+            slots: self.slots,
+            output: self.output.clone(),
+            gate: self.gate.clone(),
+            recurrent: vec![0.0; self.recurrent.len()],
+        })
+    }
+
     /// Frames per run (1 unless built by [`OnnxModel::from_bytes_batched`]).
     pub fn batch(&self) -> usize {
         self.batch
@@ -851,6 +877,52 @@ mod tests {
             answers.push((out.values.to_vec(), out.gate.unwrap().to_vec()));
         }
         assert_eq!(answers[0], answers[1]);
+    }
+
+    #[test]
+    fn a_twin_answers_bit_for_bit_as_its_model_did_from_a_fresh_state() {
+        for (name, bytes, kind) in all_models() {
+            let metadata = OnnxModel::metadata_from_bytes(&bytes).unwrap();
+            let (spec, io) = (metadata.spec.clone(), metadata.io);
+            let joints = spec.skeleton().joints().len();
+            let batch = if io.state_len > 0 { 1 } else { 3 };
+            let mut model = OnnxModel::from_bytes_batched(&bytes, &spec, kind, batch).unwrap();
+            let runs: Vec<(Vec<f32>, Vec<f32>)> = (0..4)
+                .map(|run| {
+                    let features = (0..batch * spec.input_len())
+                        .map(|i| ((run * 131 + i) as f32 * 0.29).sin())
+                        .collect::<Vec<f32>>();
+                    let baseline = (0..batch * joints)
+                        .flat_map(|i| {
+                            let a = ((run + i) as f32 * 0.13).sin() * 0.5;
+                            [a.cos(), 0.0, a.sin(), 0.0]
+                        })
+                        .collect::<Vec<f32>>();
+                    (features, baseline)
+                })
+                .collect();
+            let answers = |model: &mut OnnxModel| -> Vec<u32> {
+                runs.iter()
+                    .flat_map(|(features, baseline)| {
+                        let out = model
+                            .run_with(features, io.baseline_input.then_some(&baseline[..]))
+                            .unwrap();
+                        let gate = out.gate.unwrap_or_default();
+                        out.values
+                            .iter()
+                            .chain(gate)
+                            .map(|x| x.to_bits())
+                            .collect::<Vec<_>>()
+                    })
+                    .collect()
+            };
+            let original = answers(&mut model);
+            // Made after the original's runs, the twin answers them as it did from its start.
+            let mut twin = model.twin().unwrap();
+            assert_eq!(twin.batch(), batch);
+            assert!(answers(&mut twin) == original, "{name}");
+            assert!(twin.recurrent_state() == model.recurrent_state(), "{name}");
+        }
     }
 
     /// Every stateless model the project ships or tests with, and its output kind.

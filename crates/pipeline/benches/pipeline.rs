@@ -393,7 +393,7 @@ fn replay(c: &mut Criterion, trials: &[Trial], cases: &[(&str, Vec<Option<Estima
                 pipeline
             };
             if batch > 1 && pipeline(batch).batch_estimates(batch, lanes) == 1 {
-                continue; // the baseline: nothing to batch
+                continue; // nothing batched: the baseline, or a network served a frame at a time
             }
             let frames = run(&mut pipeline(batch), &mut out);
             group.throughput(Throughput::Elements(frames));

@@ -2,7 +2,8 @@
 //! into chunks of rows, each handed to a helper as soon as it is full, so the network runs
 //! on one core while the pipeline builds the next frames on the other; when the batch is
 //! released the pipeline's thread runs what no helper has taken and waits for the rest.
-//! Every chunk runs the same plan, so who runs it changes no bit of its answer.
+//! Every chunk runs the same plan, so who runs it changes no bit of its answer: a plan for
+//! the whole chunk, or the one-frame plan run frame by frame over it.
 
 use std::collections::VecDeque;
 use std::sync::mpsc::{Receiver, Sender, channel};
@@ -64,6 +65,8 @@ impl Shared {
 /// Runs the chunks of one batch after another on this thread and on its helpers.
 pub(super) struct ChunkRunner {
     model: OnnxModel,
+    /// Rows (frames) per chunk.
+    rows: usize,
     shared: Arc<Shared>,
     answers: Receiver<Done>,
     helpers: Vec<JoinHandle<()>>,
@@ -76,8 +79,15 @@ pub(super) struct ChunkRunner {
 }
 
 impl ChunkRunner {
-    /// A runner of `model` on this thread and of `helper_models` on one helper thread each.
-    pub fn new(model: OnnxModel, helper_models: Vec<OnnxModel>) -> Self {
+    /// A runner of `model` on this thread and of `helper_models` on one helper thread each,
+    /// for chunks of `rows` rows: every model is planned for `rows` frames per run, or for
+    /// one (then run once per row).
+    pub fn new(model: OnnxModel, helper_models: Vec<OnnxModel>, rows: usize) -> Self {
+        debug_assert!(
+            std::iter::once(&model)
+                .chain(&helper_models)
+                .all(|m| m.batch() == rows || m.batch() == 1)
+        );
         let shared = Arc::new(Shared::default());
         let (send, answers) = channel();
         let helpers = helper_models
@@ -87,12 +97,13 @@ impl ChunkRunner {
                 let (shared, send) = (Arc::clone(&shared), send.clone());
                 std::thread::Builder::new()
                     .name(format!("replay-net-{n}"))
-                    .spawn(move || help(model, &shared, &send))
+                    .spawn(move || help(model, rows, &shared, &send))
                     .expect("a replay helper thread starts")
             })
             .collect();
         Self {
             model,
+            rows,
             shared,
             answers,
             helpers,
@@ -126,7 +137,7 @@ impl ChunkRunner {
             let Some(Job { index, chunk }) = job else {
                 break;
             };
-            self.results[index] = run(&mut self.model, &chunk);
+            self.results[index] = run(&mut self.model, &chunk, self.rows);
             self.spare.push(chunk);
             awaited -= 1;
         }
@@ -159,7 +170,7 @@ impl Drop for ChunkRunner {
 }
 
 /// A helper: runs queued chunks until the runner is dropped.
-fn help(mut model: OnnxModel, shared: &Shared, answers: &Sender<Done>) {
+fn help(mut model: OnnxModel, rows: usize, shared: &Shared, answers: &Sender<Done>) {
     loop {
         let job = {
             let mut queue = shared.lock();
@@ -176,7 +187,7 @@ fn help(mut model: OnnxModel, shared: &Shared, answers: &Sender<Done>) {
                     .unwrap_or_else(PoisonError::into_inner);
             }
         };
-        let answer = run(&mut model, &job.chunk);
+        let answer = run(&mut model, &job.chunk, rows);
         let done = Done {
             index: job.index,
             answer,
@@ -188,11 +199,22 @@ fn help(mut model: OnnxModel, shared: &Shared, answers: &Sender<Done>) {
     }
 }
 
-fn run(model: &mut OnnxModel, chunk: &Chunk) -> Answer {
-    let baseline = (!chunk.baseline.is_empty()).then_some(&chunk.baseline[..]);
-    let outputs = model.run_with(&chunk.features, baseline).ok()?;
-    Some((
-        outputs.values.to_vec(),
-        outputs.gate.unwrap_or_default().to_vec(),
-    ))
+/// `chunk`'s `rows` frames answered by `model`, one run per batch it is planned for: one run
+/// for the whole chunk, or one per frame. (A failed run fails the chunk; tract's runs fail
+/// by shape, never by value, so a frame-at-a-time run fails every frame or none.)
+fn run(model: &mut OnnxModel, chunk: &Chunk, rows: usize) -> Answer {
+    let runs = rows / model.batch();
+    let (features, baseline) = (chunk.features.len() / runs, chunk.baseline.len() / runs);
+    let (mut values, mut gate) = (Vec::new(), Vec::new());
+    for run in 0..runs {
+        let outputs = model
+            .run_with(
+                &chunk.features[run * features..(run + 1) * features],
+                (baseline > 0).then(|| &chunk.baseline[run * baseline..(run + 1) * baseline]),
+            )
+            .ok()?;
+        values.extend_from_slice(outputs.values);
+        gate.extend_from_slice(outputs.gate.unwrap_or_default());
+    }
+    Some((values, gate))
 }

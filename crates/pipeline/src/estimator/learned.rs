@@ -420,13 +420,20 @@ impl LearnedCore {
         }
     }
 
-    /// Replay: plan copies of the model to answer `frames` held frames per release, on
-    /// this thread and `lanes - 1` helpers, if it is stateless, and hold frames from now on.
-    /// Returns the frames held per release (1: no batching).
+    /// Replay: if the model is stateless, answer `frames` held frames per release on this
+    /// thread and `lanes - 1` helpers (each running a [`OnnxModel::twin`] of one plan), and
+    /// hold frames from now on. Returns the frames held per release (1: no batching).
+    ///
+    /// Each run answers a chunk of rows with a plan for that many frames where the probe
+    /// finds it answers as the live run's one-frame plan does ([`same_answers`]). Where it
+    /// does not (tract's kernels for the two shapes round differently on this CPU), helpers
+    /// still share the frames, each answering its chunks a frame at a time with the
+    /// one-frame plan itself: the live run's answers, with the network off the pipeline's
+    /// thread. Alone, such a model is served one frame at a time.
     fn batch_frames(&mut self, frames: usize, lanes: usize) -> usize {
         let io = self.model.io();
+        self.batch = None;
         if frames <= 1 || io.state_len > 0 {
-            self.batch = None;
             return 1;
         }
         // Alone, one run per release; with helpers, chunks they take as they fill.
@@ -436,31 +443,52 @@ impl LearnedCore {
             frames
         };
         let kind = self.model.metadata().output_kind;
+        let mut batched = OnnxModel::from_bytes_batched(
+            &self.model_bytes,
+            self.features.spec(),
+            kind,
+            chunk_rows,
+        )
+        .ok();
+        let agrees = batched.as_mut().is_some_and(|model| {
+            same_answers(
+                &mut self.model,
+                model,
+                chunk_rows,
+                self.features.spec().input_len(),
+                self.baseline_input.len(),
+            )
+        });
+        let model = match batched {
+            Some(model) if agrees => model,
+            // One-frame runs on every lane: the live run's own plan, so its answers.
+            _ if lanes > 1 => match self.model.twin() {
+                Ok(model) => model,
+                Err(_) => return 1,
+            },
+            _ => return 1,
+        };
+        // The helpers run twins of the plan (the same plan: the same answers, no planning).
+        let Ok(helpers) = (1..lanes)
+            .map(|_| model.twin())
+            .collect::<Result<Vec<_>, _>>()
+        else {
+            return 1;
+        };
+        self.hold_in_chunks(
+            frames,
+            chunk_rows,
+            ChunkRunner::new(model, helpers, chunk_rows),
+        )
+    }
+
+    /// Holds `frames` frames per release from now on, in chunks of `chunk_rows` rows that
+    /// `runner` answers; returns the frames held per release.
+    fn hold_in_chunks(&mut self, frames: usize, chunk_rows: usize, runner: ChunkRunner) -> usize {
         let input_len = self.features.spec().input_len();
         let baseline_len = self.baseline_input.len();
-        let plan = || {
-            OnnxModel::from_bytes_batched(&self.model_bytes, self.features.spec(), kind, chunk_rows)
-        };
-        // The batch-1 plan loaded; a batched plan that does not is served one frame at a
-        // time, with the same answers.
-        let Ok(mut model) = plan() else { return 1 };
-        if !same_answers(
-            &mut self.model,
-            &mut model,
-            chunk_rows,
-            input_len,
-            baseline_len,
-        ) {
-            // tract picked kernels for the batched shapes that round differently on this
-            // CPU: one frame at a time keeps replay equal to the live run. (The helpers run
-            // the same plan on the same CPU.)
-            return 1;
-        }
-        let Ok(helpers) = (1..lanes).map(|_| plan()).collect::<Result<Vec<_>, _>>() else {
-            return 1;
-        };
         self.batch = Some(FrameBatch {
-            runner: ChunkRunner::new(model, helpers),
+            runner,
             chunk_rows,
             chunk: Chunk {
                 features: vec![0.0; chunk_rows * input_len],
@@ -711,6 +739,75 @@ impl<L: Learned> BatchedEstimator for L {
                 self.core().fall_back_everywhere(&mut estimates);
             }
             out(&estimates);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shipped end-to-end network, loaded as the pipeline loads it.
+    fn shipped_e2e() -> LearnedCore {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../models/e2e_default_13_loose.onnx"
+        );
+        let bytes = std::fs::read(path).expect("the shipped model is in models/");
+        let model = ModelBytes {
+            name: "e2e_default_13_loose.onnx",
+            bytes: &bytes,
+        };
+        LearnedCore::load(model, &Skeleton::default_13(), OutputKind::Joints).unwrap()
+    }
+
+    #[test]
+    fn helpers_running_the_one_frame_plan_over_chunks_answer_each_frame_as_it_does() {
+        let mut core = shipped_e2e();
+        let spec = core.features.spec().clone();
+        let kind = OutputKind::Joints;
+        let (input_len, baseline_len) = (spec.input_len(), core.baseline_input.len());
+        assert!(baseline_len > 0, "the shipped form reads the baseline");
+        let one_frame = || OnnxModel::from_bytes(&core.model_bytes, &spec, kind).unwrap();
+        let mut runner = ChunkRunner::new(one_frame(), vec![one_frame(), one_frame()], 4);
+        let chunk = |c: usize| Chunk {
+            features: (0..4 * input_len)
+                .map(|i| ((c * 7919 + i) as f32 * 0.37).sin())
+                .collect(),
+            baseline: (0..4 * baseline_len)
+                .map(|i| {
+                    if i % 4 == 0 {
+                        1.0
+                    } else {
+                        0.01 * (c + i) as f32
+                    }
+                })
+                .collect(),
+        };
+        let chunks: Vec<Chunk> = (0..5).map(chunk).collect();
+        for (index, c) in chunks.iter().enumerate() {
+            runner.submit(
+                index,
+                Chunk {
+                    features: c.features.clone(),
+                    baseline: c.baseline.clone(),
+                },
+            );
+        }
+        let answers = runner.finish().to_vec();
+        assert_eq!(answers.len(), chunks.len());
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (c, answer) in chunks.iter().zip(answers) {
+            let (values, gate) = answer.expect("every chunk ran");
+            let (n, g) = (values.len() / 4, gate.len() / 4);
+            assert!(n > 0 && g > 0);
+            for row in 0..4 {
+                let window = &c.features[row * input_len..(row + 1) * input_len];
+                let base = &c.baseline[row * baseline_len..(row + 1) * baseline_len];
+                let one = core.model.run_with(window, Some(base)).unwrap();
+                assert_eq!(bits(one.values), bits(&values[row * n..(row + 1) * n]));
+                assert_eq!(bits(one.gate.unwrap()), bits(&gate[row * g..(row + 1) * g]));
+            }
         }
     }
 }

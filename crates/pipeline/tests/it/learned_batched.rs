@@ -94,13 +94,14 @@ fn batched_frames_are_the_frames_one_at_a_time_bit_for_bit() {
             (mocap_pipeline::SHARED_REPLAY_BATCH, 2, 256),
         ];
         // With tract's 512-bit kernels (a two-port AVX-512 core) a batched plan may sum in
-        // another order, and the pipeline's probe then serves one frame at a time.
+        // another order: the pipeline's probe then has helpers run the one-frame plan over
+        // the chunks, and serves one frame at a time where it has none.
         let may_decline = mocap_infer::plans_512_bit_kernels();
         for (batch, lanes, granted_as) in batchings {
             let (batched, granted) = frames(&events, build(), &skeleton, batch, lanes);
-            if may_decline && granted == 1 {
+            if may_decline && lanes == 1 && granted == 1 {
                 eprintln!(
-                    "{}: not batched on this core (512-bit kernels)",
+                    "{}: not batched alone on this core (512-bit kernels)",
                     path.display()
                 );
             } else {
