@@ -14,12 +14,18 @@
 //!
 //! On a core with two 512-bit FMA ports (an AMD EPYC of family 26, Zen 5) the zmm kernels
 //! stay; there the shipped end-to-end network's batched plans agree with one frame per
-//! call only to `f32` rounding, so replay serves it one frame at a time
-//! ([`plans_512_bit_kernels`]).
+//! call only to `f32` rounding, so replay runs its one-frame plan, frame by frame, on
+//! every lane ([`plans_512_bit_kernels`]).
 //!
 //! tract fixes its instruction set at its first kernel lookup, process-wide, so the
 //! choice is made once, at the first model read ([`choose_kernel_width`]); outputs differ
 //! from the zmm kernels' only by `f32` rounding order, as between any two CPUs.
+//!
+//! tract's port probe times two short loops, so on a loaded machine two processes on the
+//! same core can reach different verdicts, plan with different kernels and round
+//! differently. A live run therefore records the width it planned with
+//! ([`plans_512_bit_kernels`]) and a replay plans with the same one
+//! ([`plan_512_bit_kernels`]) before it reads a model, so it answers bit for bit.
 
 use std::sync::Once;
 
@@ -50,16 +56,69 @@ fn single_avx512_fma_port() -> bool {
     false
 }
 
+/// Set once per process, before tract first looks up a kernel.
+static CHOSEN: Once = Once::new();
+
 /// Applies [`single_port_edit`] once per process, before tract first looks up a kernel
-/// (every model this crate reads calls it first). A process that used tract before, by
-/// another path, keeps the instruction set tract fixed then.
+/// (every model this crate reads calls it first), unless [`plan_512_bit_kernels`] chose
+/// first. A process that used tract before, by another path, keeps the instruction set
+/// tract fixed then.
 pub(crate) fn choose_kernel_width() {
-    static CHOSEN: Once = Once::new();
     CHOSEN.call_once(|| {
         if let Some(edit) = single_port_edit() {
             TRACT_CPU_ISA.set(Some(edit.to_owned()));
         }
     });
+}
+
+/// Why [`plan_512_bit_kernels`] could not give the width asked for.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{asked} asked for, {planned} planned: {why}", asked = width(*.asked), planned = width(*.planned))]
+pub struct KernelWidthError {
+    /// Whether 512-bit kernels were asked for.
+    pub asked: bool,
+    /// Whether this process plans with them.
+    pub planned: bool,
+    /// Why the two differ.
+    pub why: &'static str,
+}
+
+fn width(zmm: bool) -> &'static str {
+    if zmm {
+        "tract's 512-bit f32 kernels"
+    } else {
+        "narrower f32 kernels"
+    }
+}
+
+/// Plans this process's `f32` matrix products with tract's 512-bit kernels (`true`) or
+/// without them, instead of by tract's port probe: what a replay calls, with the width
+/// its recording's live run planned with, before it reads a model. An error says which
+/// width the process plans with instead and why: the core has no AVX-512F, the user set
+/// `TRACT_CPU_ISA`, or a model was read (and the width fixed) before.
+pub fn plan_512_bit_kernels(zmm: bool) -> Result<(), KernelWidthError> {
+    let (mut chosen_here, user_set) = (false, TRACT_CPU_ISA.get().is_some());
+    CHOSEN.call_once(|| {
+        chosen_here = true;
+        // With 512-bit kernels asked for, tract's default on an AVX-512F core stands.
+        if !user_set && !zmm {
+            TRACT_CPU_ISA.set(Some("-avx512f".to_owned()));
+        }
+    });
+    let planned = plans_512_bit_kernels();
+    if planned == zmm {
+        return Ok(());
+    }
+    let why = match (chosen_here, user_set) {
+        (false, _) => "the width was fixed before (a model was read first)",
+        (true, true) => "TRACT_CPU_ISA is set",
+        (true, false) => "this core has no AVX-512F",
+    };
+    Err(KernelWidthError {
+        asked: zmm,
+        planned,
+        why,
+    })
 }
 
 /// Whether tract plans this process's `f32` matrix products with its 512-bit kernels: on an

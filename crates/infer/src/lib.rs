@@ -65,7 +65,7 @@ pub use dataset::{
     TrialInfo, TrialRecorder, TrialRow, assign_seen_splits, default_category,
 };
 pub use error::{ConvertError, FeatureError, ModelError, SpecError};
-pub use kernels::plans_512_bit_kernels;
+pub use kernels::{KernelWidthError, plan_512_bit_kernels, plans_512_bit_kernels};
 pub use model::{
     ModelIo, ModelMetadata, ModelOutputs, OnnxModel, PlannedProduct, keys, names, with_metadata,
 };

@@ -51,6 +51,15 @@ pub fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         // Paced like the live run, frames leave as they did live, not in batches.
         input.batch = 1;
     }
+    // The live run's kernel width, before any model is read: its networks' rounding.
+    if let Some(zmm) = input.tract_512_bit_kernels
+        && let Err(error) = mocap_pipeline::plan_512_bit_kernels(zmm)
+    {
+        eprintln!(
+            "mocapd: note: {}: the live run's kernel width cannot be used ({error}); learned estimates may differ from its in f32 rounding",
+            args.input.display()
+        );
+    }
     // Every garment gets its own estimator; the first is built here, so a missing or
     // refused model is an error before anything is replayed.
     let choice = args.estimator.choice();

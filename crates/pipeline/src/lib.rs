@@ -57,6 +57,9 @@ pub use frame::{
     first_frame_at_or_after, frame_time_ns,
 };
 pub use hub::{GarmentFactory, Hub, HubCounters};
+/// The width of tract's `f32` kernels a process plans with, which a recording records and a
+/// replay plans with again (`mocap_infer::kernels`).
+pub use mocap_infer::{KernelWidthError, plan_512_bit_kernels, plans_512_bit_kernels};
 pub use output::{JointAngle, JointFrame};
 pub use pipeline::{
     Counters, FrameOutput, MAX_REPLAY_LANES, Pipeline, PipelineError, REPLAY_BATCH, Request,

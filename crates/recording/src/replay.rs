@@ -94,6 +94,11 @@ pub struct ReplayInput {
     pub settings: PipelineSettings,
     /// The estimator the live run used, if the recording says (simulated ones do not).
     pub estimator: Option<EstimatorRecord>,
+    /// Whether the live run planned its networks with tract's 512-bit `f32` kernels, if the
+    /// recording says: a replay that reads a model plans with the same width
+    /// (`mocap_pipeline::plan_512_bit_kernels`, before the model is read) to answer as the
+    /// live run did, bit for bit.
+    pub tract_512_bit_kernels: Option<bool>,
     /// Frames a stateless learned estimator holds and answers together ([`replay_batch`]
     /// of [`ReplayInput::lanes`] by default; 1 answers each frame as it comes, as the live
     /// run did). Any value gives the same replay, byte for byte.
@@ -140,11 +145,24 @@ impl ReplayInput {
             }
             (None, None) => (PipelineSettings::default(), None),
         };
+        let tract_512_bit_kernels = reader
+            .metadata(topic::metadata::INFERENCE)
+            .and_then(|m| m.get(topic::metadata::TRACT_512_BIT_KERNELS))
+            .map(|value| match value.as_str() {
+                "true" => Ok(true),
+                "false" => Ok(false),
+                other => Err(metadata_error(format!(
+                    "{}: {other:?} is neither true nor false",
+                    topic::metadata::TRACT_512_BIT_KERNELS
+                ))),
+            })
+            .transpose()?;
         Ok(Self {
             reader,
             skeleton,
             settings,
             estimator,
+            tract_512_bit_kernels,
             batch: replay_batch(replay_lanes()),
             lanes: replay_lanes(),
         })

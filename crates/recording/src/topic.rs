@@ -182,4 +182,10 @@ pub mod metadata {
     pub const MODELS: &str = "models";
     /// `versions`: `mocapd`, `protocol` and `mcap` versions that wrote the file.
     pub const VERSIONS: &str = "versions";
+    /// `inference`: key [`TRACT_512_BIT_KERNELS`], `true` or `false`: whether the live run
+    /// planned its networks with tract's 512-bit `f32` kernels; a replay plans with the
+    /// same width, so its networks round as the live run's did.
+    pub const INFERENCE: &str = "inference";
+    /// The key of [`INFERENCE`].
+    pub const TRACT_512_BIT_KERNELS: &str = "tract_512_bit_kernels";
 }

@@ -96,6 +96,14 @@ impl Recorder {
             topic::metadata::VERSIONS.to_owned(),
             BTreeMap::from([("mocapd".to_owned(), env!("CARGO_PKG_VERSION").to_owned())]),
         );
+        // The kernels' width is fixed by now (the models were read), or is fixed here.
+        metadata.insert(
+            topic::metadata::INFERENCE.to_owned(),
+            BTreeMap::from([(
+                topic::metadata::TRACT_512_BIT_KERNELS.to_owned(),
+                mocap_pipeline::plans_512_bit_kernels().to_string(),
+            )]),
+        );
         Self {
             writer: None,
             dir: config.recording.dir.clone(),

@@ -5,7 +5,13 @@ use std::process::{Child, Command, Output};
 
 /// `mocapd ARGS…`, run to completion.
 pub fn mocapd(args: &[&str]) -> Output {
+    mocapd_with(&[], args)
+}
+
+/// `mocapd ARGS…` with the environment variables `env` set, run to completion.
+pub fn mocapd_with(env: &[(&str, &str)], args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_mocapd"))
+        .envs(env.iter().copied())
         .args(args)
         .output()
         .expect("run mocapd")
@@ -13,7 +19,12 @@ pub fn mocapd(args: &[&str]) -> Output {
 
 /// `mocapd ARGS…`, which must succeed: its stdout.
 pub fn mocapd_ok(args: &[&str]) -> String {
-    let output = mocapd(args);
+    mocapd_ok_with(&[], args)
+}
+
+/// `mocapd ARGS…` with the environment variables `env` set, which must succeed: its stdout.
+pub fn mocapd_ok_with(env: &[(&str, &str)], args: &[&str]) -> String {
+    let output = mocapd_with(env, args);
     assert!(
         output.status.success(),
         "mocapd {args:?} failed: {}",

@@ -78,6 +78,7 @@ fn copy_with_metadata(
     source: &std::path::Path,
     target: &std::path::Path,
     edit: impl Fn(&str, &BTreeMap<String, String>) -> Option<BTreeMap<String, String>>,
+    added: &[(&str, &str, &str)],
 ) {
     use mocap_recording::{Record, RecordingReader, RecordingWriter, WriterOptions, topic};
     let reader = RecordingReader::open(source).unwrap();
@@ -86,6 +87,10 @@ fn copy_with_metadata(
         if let Some(entries) = edit(name, entries) {
             writer.write_metadata(name.clone(), entries).unwrap();
         }
+    }
+    for (name, key, value) in added {
+        let entries = BTreeMap::from([(key.to_string(), value.to_string())]);
+        writer.write_metadata(name.to_string(), entries).unwrap();
     }
     for message in reader.messages(None).unwrap() {
         let message = message.unwrap();
@@ -146,6 +151,7 @@ fn a_renamed_configuration_key_does_not_stop_an_old_recording_replaying() {
             }
             Some(entries)
         },
+        &[],
     );
     assert_eq!(
         replayed_pose_joints(&renamed),
@@ -163,6 +169,7 @@ fn a_recording_made_before_the_settings_record_replays_from_its_configuration() 
         |name, entries| {
             (name != mocap_recording::topic::metadata::PIPELINE_SETTINGS).then(|| entries.clone())
         },
+        &[],
     );
     let input = ReplayInput::open(&legacy).unwrap();
     let live = ReplayInput::open(&mocap_testdata::fixture(LIVE_GOLDEN)).unwrap();
@@ -233,4 +240,32 @@ fn a_batched_learned_replay_writes_the_same_file_as_one_frame_at_a_time() {
             );
         }
     }
+}
+
+#[test]
+fn a_recording_says_which_kernel_width_its_live_run_planned_with() {
+    use mocap_recording::topic::metadata::{INFERENCE, TRACT_512_BIT_KERNELS};
+    let dir = scratch("kernels");
+    let live = ReplayInput::open(&mocap_testdata::fixture(LIVE_GOLDEN)).unwrap();
+    assert_eq!(
+        live.tract_512_bit_kernels, None,
+        "recorded before the width was"
+    );
+    let with = |value: &str| {
+        let path = dir.join(format!("{value}.mcap"));
+        copy_with_metadata(
+            &mocap_testdata::fixture(LIVE_GOLDEN),
+            &path,
+            |_, entries| Some(entries.clone()),
+            &[(INFERENCE, TRACT_512_BIT_KERNELS, value)],
+        );
+        ReplayInput::open(&path).map(|input| input.tract_512_bit_kernels)
+    };
+    assert_eq!(with("true").unwrap(), Some(true));
+    assert_eq!(with("false").unwrap(), Some(false));
+    let error = with("yes").unwrap_err().to_string();
+    assert!(
+        error.contains("tract_512_bit_kernels") && error.contains("\"yes\""),
+        "{error}"
+    );
 }
