@@ -52,23 +52,25 @@ pub fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         input.batch = 1;
     }
     // The live run's kernel width, before any model is read: its networks' rounding.
-    if let Some(zmm) = input.tract_512_bit_kernels
-        && let Err(error) = mocap_pipeline::plan_512_bit_kernels(zmm)
+    let width = input
+        .tract_512_bit_kernels
+        .map(mocap_pipeline::plan_512_bit_kernels);
+    // Every garment gets its own estimator; the first is built here, so a missing or
+    // refused model is an error before anything is replayed.
+    let choice = args.estimator.choice();
+    let (recorded, skeleton) = (input.estimator.clone(), input.skeleton.clone());
+    let first_estimator = choice
+        .for_recording(recorded.as_ref(), &skeleton)?
+        .estimator;
+    if let Some(Err(error)) = width
+        && first_estimator.name() != "baseline"
     {
         eprintln!(
             "mocapd: note: {}: the live run's kernel width cannot be used ({error}); learned estimates may differ from its in f32 rounding",
             args.input.display()
         );
     }
-    // Every garment gets its own estimator; the first is built here, so a missing or
-    // refused model is an error before anything is replayed.
-    let choice = args.estimator.choice();
-    let (recorded, skeleton) = (input.estimator.clone(), input.skeleton.clone());
-    let mut first = Some(
-        choice
-            .for_recording(recorded.as_ref(), &skeleton)?
-            .estimator,
-    );
+    let mut first = Some(first_estimator);
     let estimator = move || {
         first.take().unwrap_or_else(|| {
             choice

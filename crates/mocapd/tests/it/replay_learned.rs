@@ -9,7 +9,7 @@
 use std::path::Path;
 
 use crate::api_support::temp_dir;
-use crate::cli_support::mocapd_ok_with;
+use crate::cli_support::{mocapd_ok_with, mocapd_with};
 use crate::recording_support::payloads;
 use mocap_recording::frame_records::is_estimate_tf;
 use mocap_recording::replay::ReplayInput;
@@ -124,6 +124,34 @@ fn a_live_learned_run_replays_byte_for_byte_with_batched_networks() {
                 "{estimator}: --jobs {jobs} wrote another file"
             );
         }
+    }
+    // A width the replay cannot plan with (the user took the 512-bit kernels out) is one
+    // note where a network runs, and the replay goes on.
+    let hybrid = dir.join("hybrid.mcap");
+    let recorded_zmm = ReplayInput::open(&hybrid)
+        .unwrap()
+        .tract_512_bit_kernels
+        .unwrap();
+    for estimator in ["hybrid", "baseline"] {
+        let output = mocapd_with(
+            &[("TRACT_CPU_ISA", "-avx512f")],
+            &[
+                "replay",
+                hybrid.to_str().unwrap(),
+                "--models",
+                models,
+                "--estimator",
+                estimator,
+            ],
+        );
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(output.status.success(), "{stderr}");
+        let noted = stderr.contains("kernel width cannot be used (tract's 512-bit");
+        assert_eq!(
+            noted,
+            recorded_zmm && estimator == "hybrid",
+            "{estimator}: {stderr}"
+        );
     }
 }
 
