@@ -36,7 +36,7 @@ echo "per update on $slice ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 
 for round in $(seq "$rounds"); do
     echo "round $round"
     printf '  %-36s %s\n' "x-io Fusion C, FusionAhrsUpdate" "$("$work/fusion_c_loop" "$slice" "$updates")"
-    for mode in madgwick-f32 robust-f32 batch-13 batch-26; do
+    for mode in madgwick-f32 madgwick-f64 robust-f32 batch-13 batch-26; do
         printf '  %-36s %s\n' "mocap-fusion $mode" "$("$rust" "$mode" "$updates")"
     done
 done

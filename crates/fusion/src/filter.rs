@@ -209,12 +209,21 @@ impl<T: Real> Filter<T> {
         self.update_timed(Timing::After(dt_s), sample)
     }
 
-    /// [`Filter::update`] or [`Filter::update_with_period`], by `timing`. A textbook `f32`
-    /// filter's whole update is compiled with AVX's three-operand encodings where the CPU
-    /// has them, the kernel inlined into it: they spare SSE's register copies and the call
-    /// that a separately compiled AVX kernel cost (62 → 46 ns per update; the operations,
-    /// and so the results, are the same). The robust update and `f64` gain nothing from
-    /// it ([`crate::lane::Scalar::AVX_UPDATE`]) and stay as compiled.
+    /// [`Filter::update`] or [`Filter::update_with_period`], by `timing`. A textbook
+    /// filter's whole update is compiled again for the instruction sets that shorten it,
+    /// the kernel inlined into it, and the CPU picks one; the operations, and so the
+    /// results, are the same in every copy (no instruction set changes an IEEE operation's
+    /// rounding, and Rust never fuses a product into a sum on its own):
+    /// - AVX-512VL: its 32 vector registers hold what 16 spill to the stack (the `f32`
+    ///   copy touches the stack 9 times, the AVX copy 52), on the chain from one
+    ///   orientation to the next (`f32` 49–51 → 46–48 ns, `f64` 78–80 → 64 ns per update on
+    ///   a loaded Zen 5, the `update_loop` example);
+    /// - else AVX, for `f32` only ([`crate::lane::Scalar::AVX_UPDATE`]): its three-operand
+    ///   encodings spare SSE's register copies and the call that a separately compiled AVX
+    ///   kernel cost (62 → 46 ns per update).
+    ///
+    /// The robust update gains nothing from either (76 ns on that Zen 5 both ways) and
+    /// stays as compiled.
     #[inline]
     pub(crate) fn update_timed(
         &mut self,
@@ -222,10 +231,26 @@ impl<T: Real> Filter<T> {
         sample: &Sample<T>,
     ) -> Result<(), UpdateError> {
         #[cfg(target_arch = "x86_64")]
-        if T::AVX_UPDATE && self.robust.is_none() && std::arch::is_x86_feature_detected!("avx") {
-            // SAFETY: the CPU has AVX (checked just above).
-            return unsafe { self.update_timed_avx(timing, sample) };
+        if self.robust.is_none() {
+            if std::arch::is_x86_feature_detected!("avx512vl") {
+                // SAFETY: the CPU has AVX-512VL, and so AVX-512F (checked just above).
+                return unsafe { self.update_timed_avx512(timing, sample) };
+            }
+            if T::AVX_UPDATE && std::arch::is_x86_feature_detected!("avx") {
+                // SAFETY: the CPU has AVX (checked just above).
+                return unsafe { self.update_timed_avx(timing, sample) };
+            }
         }
+        self.update_timed_here(timing, sample)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl")]
+    fn update_timed_avx512(
+        &mut self,
+        timing: Timing<T>,
+        sample: &Sample<T>,
+    ) -> Result<(), UpdateError> {
         self.update_timed_here(timing, sample)
     }
 
@@ -541,5 +566,47 @@ pub(crate) fn check_gyro<T: Real>(sample: &Sample<T>) -> Result<(), UpdateError>
         Err(UpdateError::NonFiniteGyro {
             gyro_rad_per_s: [gyro.x.to_f64(), gyro.y.to_f64(), gyro.z.to_f64()],
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::fs::File;
+    use std::io::BufReader;
+
+    use super::*;
+    use crate::DEFAULT_MADGWICK_BETA;
+    use crate::broad::{BroadRow, parse_broad};
+
+    /// Every compiled copy of the update is the same arithmetic: on the committed BROAD
+    /// slice (rest and fast rotation), the copy this CPU is dispatched to (AVX-512VL or AVX
+    /// where it has them) and the copy compiled for the x86-64 baseline give the same
+    /// orientation bit for bit after every sample.
+    #[test]
+    fn every_compiled_copy_of_the_update_gives_the_same_bits() {
+        let path =
+            mocap_testdata::fixture("broad/06_undisturbed_fast_rotation_A_rows10000-12999.csv");
+        let rows = parse_broad(BufReader::new(File::open(&path).unwrap())).unwrap();
+        same_bits::<f32>(&rows);
+        same_bits::<f64>(&rows);
+    }
+
+    fn same_bits<T: Real>(rows: &[BroadRow]) {
+        for settings in [
+            Settings::madgwick(DEFAULT_MADGWICK_BETA),
+            Settings::robust(),
+        ] {
+            let mut dispatched = Filter::<T>::new(settings.clone()).unwrap();
+            let mut baseline = Filter::<T>::new(settings).unwrap();
+            for (k, row) in rows.iter().enumerate() {
+                let sample = row.sample::<T>();
+                dispatched.update(row.t_s, &sample).unwrap();
+                baseline
+                    .update_timed_here(Timing::At(row.t_s), &sample)
+                    .unwrap();
+                let bits = |f: &Filter<T>| f.q_array().map(|v| v.to_f64().to_bits());
+                assert_eq!(bits(&dispatched), bits(&baseline), "sample {k}");
+            }
+        }
     }
 }

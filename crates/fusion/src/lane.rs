@@ -180,8 +180,9 @@ simd_lane!(f32x8);
 
 /// What the filter needs of a scalar type beyond [`Lane`].
 pub trait Scalar: Lane<Mask = bool> {
-    /// Whether the textbook update is faster compiled whole with AVX (measured with the
-    /// `update_loop` example: `f32` 62 → 46 ns; `f64` 76 → 84 ns, so not for `f64`).
+    /// Whether the textbook update is faster compiled whole with AVX on a CPU without
+    /// AVX-512VL (measured with the `update_loop` example: `f32` 62 → 46 ns; `f64` 76 → 84
+    /// ns, so not for `f64`). With AVX-512VL both types are compiled for it.
     const AVX_UPDATE: bool;
 
     /// `atan2(self, x)`, the angle of the point `(x, self)`, for finite arguments: `f64`'s

@@ -113,6 +113,13 @@
 //! Computing the renormalisation's norm beside the gradient's (`‖p − s g‖²` from `‖p‖²`
 //! and `p·g`) measured 44.5 ns, still above Fusion's, and it changes the last bits of
 //! every textbook orientation, so it is not taken.
+//!
+//! Where the CPU has AVX-512VL, the textbook update is compiled once more for it: its 32
+//! vector registers hold what 16 spill (the `f32` copy touches the stack 9 times, the AVX
+//! copy 52), with the same operations and so the same bits (a unit test compares the
+//! copies). On a 2-core Zen 5 (AMD EPYC, family 26) the script gave Fusion C 40.8–42.3
+//! ns, textbook f32 45.5–46.7 ns (1.10–1.12 × Fusion's; 1.15–1.19 × in an idle run
+//! before), f64 61.2–62.4 ns; the robust update gained nothing and is not compiled again.
 
 //! [`broad`] reads BROAD trials and computes the benchmark's error metric, for the example,
 //! the accuracy tests and the bench.
