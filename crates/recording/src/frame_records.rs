@@ -75,10 +75,11 @@ pub const ESTIMATE_TF_PREFIX: &str = "estimate";
 /// Whether a `/tf` payload is the estimated skeleton's (from [`tf_message`]) rather than
 /// another one on the same topic (the simulator's truth).
 pub fn is_estimate_tf(payload: &[u8]) -> bool {
+    // A replay asks this of every recorded `/tf` message (about 4 kB of JSON each, 60 per
+    // second): memchr's SIMD search, where comparing every window took a twentieth of a
+    // `replay --out`.
     let needle = format!("\"{ESTIMATE_TF_PREFIX}/");
-    payload
-        .windows(needle.len())
-        .any(|window| window == needle.as_bytes())
+    memchr::memmem::find(payload, needle.as_bytes()).is_some()
 }
 
 /// The `/tf` message of an estimated skeleton (`poses` in segment order, from
@@ -112,4 +113,26 @@ pub fn estimated_pose(
     let root = Point3::new(0.0, 0.0, DISPLAY_ROOT_HEIGHT_M);
     forward_kinematics(skeleton, &q_earth_root, &root, &joints?, &mut poses).ok()?;
     Some(poses)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mocap_kinematics::rest_pose;
+
+    /// The estimated skeleton's `/tf` is told apart from another skeleton's on the same
+    /// topic (the simulator's truth, prefixed `truth`), whose frames merely mention it.
+    #[test]
+    fn the_estimated_skeleton_is_told_from_another_on_tf() {
+        let skeleton = Skeleton::default_13();
+        let poses = rest_pose(&skeleton);
+        assert!(is_estimate_tf(&tf_message(7, &skeleton, &poses)));
+        let q: Vec<UnitQuaternion<f64>> = poses.iter().map(|p| p.q_earth_segment).collect();
+        let origins: Vec<Point3<f64>> = poses.iter().map(|p| p.origin).collect();
+        let truth = FrameTransforms::skeleton(7, "world", "truth", &skeleton, &q, &origins);
+        assert!(!is_estimate_tf(&truth.to_json()));
+        let other = FrameTransforms::skeleton(7, "estimate", "truth", &skeleton, &q, &origins);
+        assert!(!is_estimate_tf(&other.to_json()), "a parent named estimate");
+        assert!(!is_estimate_tf(b""));
+    }
 }
