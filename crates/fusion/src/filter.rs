@@ -578,10 +578,12 @@ mod tests {
     use crate::DEFAULT_MADGWICK_BETA;
     use crate::broad::{BroadRow, parse_broad};
 
-    /// Every compiled copy of the update is the same arithmetic: on the committed BROAD
-    /// slice (rest and fast rotation), the copy this CPU is dispatched to (AVX-512VL or AVX
-    /// where it has them) and the copy compiled for the x86-64 baseline give the same
-    /// orientation bit for bit after every sample.
+    /// Every compiled copy of the textbook update is the same arithmetic: on the committed
+    /// BROAD slice (rest and fast rotation), the copy this CPU is dispatched to (AVX-512VL
+    /// for `f32` and `f64`, else AVX for `f32`) and the copy compiled for the x86-64
+    /// baseline give the same orientation bit for bit after every sample. (The robust
+    /// update has only the baseline copy; on a CPU without AVX-512VL the `f64` check
+    /// compares that copy with itself.)
     #[test]
     fn every_compiled_copy_of_the_update_gives_the_same_bits() {
         let path =
@@ -592,21 +594,17 @@ mod tests {
     }
 
     fn same_bits<T: Real>(rows: &[BroadRow]) {
-        for settings in [
-            Settings::madgwick(DEFAULT_MADGWICK_BETA),
-            Settings::robust(),
-        ] {
-            let mut dispatched = Filter::<T>::new(settings.clone()).unwrap();
-            let mut baseline = Filter::<T>::new(settings).unwrap();
-            for (k, row) in rows.iter().enumerate() {
-                let sample = row.sample::<T>();
-                dispatched.update(row.t_s, &sample).unwrap();
-                baseline
-                    .update_timed_here(Timing::At(row.t_s), &sample)
-                    .unwrap();
-                let bits = |f: &Filter<T>| f.q_array().map(|v| v.to_f64().to_bits());
-                assert_eq!(bits(&dispatched), bits(&baseline), "sample {k}");
-            }
+        let settings = Settings::madgwick(DEFAULT_MADGWICK_BETA);
+        let mut dispatched = Filter::<T>::new(settings.clone()).unwrap();
+        let mut baseline = Filter::<T>::new(settings).unwrap();
+        for (k, row) in rows.iter().enumerate() {
+            let sample = row.sample::<T>();
+            dispatched.update(row.t_s, &sample).unwrap();
+            baseline
+                .update_timed_here(Timing::At(row.t_s), &sample)
+                .unwrap();
+            let bits = |f: &Filter<T>| f.q_array().map(|v| v.to_f64().to_bits());
+            assert_eq!(bits(&dispatched), bits(&baseline), "sample {k}");
         }
     }
 }

@@ -77,7 +77,7 @@ pub const ESTIMATE_TF_PREFIX: &str = "estimate";
 pub fn is_estimate_tf(payload: &[u8]) -> bool {
     // A replay asks this of every recorded `/tf` message (about 4 kB of JSON each, 60 per
     // second): memchr's SIMD search, where comparing every window took a twentieth of a
-    // `replay --out`.
+    // `replay --out`'s profile.
     let needle = format!("\"{ESTIMATE_TF_PREFIX}/");
     memchr::memmem::find(payload, needle.as_bytes()).is_some()
 }
