@@ -59,18 +59,17 @@ pub fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     // refused model is an error before anything is replayed.
     let choice = args.estimator.choice();
     let (recorded, skeleton) = (input.estimator.clone(), input.skeleton.clone());
-    let first_estimator = choice
-        .for_recording(recorded.as_ref(), &skeleton)?
-        .estimator;
+    let first_loaded = choice.for_recording(recorded.as_ref(), &skeleton)?;
+    // Only a network rounds: the baseline reads no model.
     if let Some(Err(error)) = width
-        && first_estimator.name() != "baseline"
+        && first_loaded.record.model.is_some()
     {
         eprintln!(
             "mocapd: note: {}: the live run's kernel width cannot be used ({error}); learned estimates may differ from its in f32 rounding",
             args.input.display()
         );
     }
-    let mut first = Some(first_estimator);
+    let mut first = Some(first_loaded.estimator);
     let estimator = move || {
         first.take().unwrap_or_else(|| {
             choice
