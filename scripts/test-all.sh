@@ -84,7 +84,7 @@ if [[ "${FUZZ_SECONDS:-60}" == "0" && "${CI:-}" != "true" ]]; then
     echo "test-all: NOTICE: FUZZ_SECONDS=0: scripts/fuzz.sh did not run"
 elif rustup run nightly rustc --version >/dev/null 2>&1; then
     ./scripts/fuzz.sh
-    stage_done "the fuzz run"
+    stage_done "the fuzz build and run"
 elif [[ "${CI:-}" == "true" ]]; then
     echo "test-all: the nightly toolchain is missing (rustup toolchain install nightly); CI=true requires the fuzz run" >&2
     exit 1
